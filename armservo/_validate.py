@@ -1,0 +1,57 @@
+"""Input checks shared by the public API: precise errors instead of crashes deep inside."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+
+def as_points(
+    value: ArrayLike, dim: int, name: str, *, allow_nan: bool = True, rows: int | None = None
+) -> NDArray[np.float64]:
+    """Return ``value`` as a float (k, dim) array or raise a ValueError naming ``name``.
+
+    Args:
+        value: array-like of shape (k, dim).
+        dim: required number of columns.
+        name: argument name used in error messages.
+        allow_nan: accept NaN entries (unseen markers); infinities are always rejected
+            when ``allow_nan`` is False.
+        rows: required number of rows, if fixed.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array of shape (k, {dim}): {exc}") from None
+    if arr.ndim != 2 or arr.shape[1] != dim:
+        expected = f"({rows if rows is not None else 'k'}, {dim})"
+        raise ValueError(f"{name} must have shape {expected}, got {arr.shape}")
+    if rows is not None and arr.shape[0] != rows:
+        raise ValueError(f"{name} must have shape ({rows}, {dim}), got {arr.shape}")
+    if not allow_nan and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arr
+
+
+def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) -> NDArray[np.float64]:
+    """Return ``value`` as a float (size,) array or raise a ValueError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array of shape ({size},): {exc}") from None
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
+    if finite and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arr
+
+
+def positive(value: float, name: str) -> float:
+    """Return ``value`` as a float if finite and > 0, else raise ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return v

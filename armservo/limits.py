@@ -1,0 +1,125 @@
+"""Joint limits turned into velocity bounds for one control tick (DESIGN §5).
+
+For a tick of length ``dt`` the joint velocity ``q̇`` must satisfy, per joint:
+
+- velocity: ``-v_max <= q̇ <= v_max``;
+- position: ``γ (q_min + m - q)/dt <= q̇ <= γ (q_max - m - q)/dt`` (margin m, gain γ <= 1), and
+  no faster toward a limit than a stop within the remaining distance d allows at the
+  acceleration limit a, for a zero-order-hold command:
+  ``q̇ <= a·dt·(-1/2 + sqrt(1/4 + 2d/(a·dt²)))`` (the exact discrete braking bound:
+  holding it on one tick leaves ``q̇ - a·dt`` admissible on the next);
+- acceleration: ``q̇_prev - a·dt <= q̇ <= q̇_prev + a·dt``.
+
+The bounds are built so that ``lb <= ub`` always. A joint outside its position limits gets an
+upper (or lower) bound that only lets it move back. When the acceleration interval does not
+meet the position/velocity interval (the arm comes in too fast), the command is the hardest
+deceleration the acceleration limit allows: acceleration limits are never exceeded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class VelocityBounds:
+    """Per-joint bounds for the next command [rad/s]; ``lb <= ub`` elementwise."""
+
+    lb: FloatArray
+    ub: FloatArray
+
+    def clip(self, qdot: ArrayLike) -> FloatArray:
+        """Project a velocity onto the bounds."""
+        return np.clip(np.asarray(qdot, dtype=float), self.lb, self.ub)
+
+    def rest_command(self) -> FloatArray:
+        """The admissible velocity closest to zero: the arm decelerates to rest."""
+        return self.clip(np.zeros_like(self.lb))
+
+
+class JointLimits:
+    """Position, velocity and acceleration limits of an arm, as a velocity-bound generator.
+
+    Args:
+        q_min, q_max: position limits (n,) [rad].
+        v_max: velocity limits (n,) [rad/s].
+        a_max: acceleration limits (n,) [rad/s²].
+        position_margin: distance kept from the position limits [rad].
+        position_gain: γ in (0, 1]: fraction of the remaining distance one tick may cover.
+        velocity_scale: fraction of ``v_max`` the servo may use, in (0, 1].
+    """
+
+    def __init__(
+        self,
+        q_min: ArrayLike,
+        q_max: ArrayLike,
+        v_max: ArrayLike,
+        a_max: ArrayLike,
+        *,
+        position_margin: float = 0.02,
+        position_gain: float = 0.5,
+        velocity_scale: float = 1.0,
+    ) -> None:
+        self.q_min = np.asarray(q_min, dtype=float)
+        self.q_max = np.asarray(q_max, dtype=float)
+        self.v_max = np.asarray(v_max, dtype=float) * float(velocity_scale)
+        self.a_max = np.asarray(a_max, dtype=float)
+        n = self.q_min.shape
+        if not (self.q_max.shape == self.v_max.shape == self.a_max.shape == n):
+            raise ValueError("q_min, q_max, v_max and a_max must have the same shape")
+        if np.any(self.q_max < self.q_min):
+            raise ValueError("q_max must be >= q_min")
+        if np.any(self.v_max <= 0) or np.any(self.a_max <= 0):
+            raise ValueError("velocity and acceleration limits must be > 0")
+        if not 0 < position_gain <= 1:
+            raise ValueError(f"position_gain must be in (0, 1], got {position_gain}")
+        if not 0 < velocity_scale <= 1:
+            raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale}")
+        # A margin larger than half the range would invert the interval: cap it.
+        self.margin = np.minimum(float(position_margin), 0.25 * (self.q_max - self.q_min))
+        self.gain = float(position_gain)
+
+    def _braking(self, distance: FloatArray, dt: float) -> FloatArray:
+        """Largest speed toward a limit ``distance`` [rad] away that still stops in time."""
+        adt = self.a_max * dt
+        d = np.maximum(distance, 0.0)
+        return adt * (np.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)
+
+    def bounds(self, q: ArrayLike, qdot_prev: ArrayLike, dt: float) -> VelocityBounds:
+        """Velocity bounds for the next tick.
+
+        Args:
+            q: joint positions (n,) [rad].
+            qdot_prev: the command applied over the last tick (n,) [rad/s].
+            dt: tick length [s].
+        """
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qdot_prev, dtype=float)
+        d_hi = self.q_max - self.margin - q
+        d_lo = q - (self.q_min + self.margin)
+        ub = np.where(d_hi > 0, np.minimum(self.gain * d_hi / dt, self._braking(d_hi, dt)),
+                      self.gain * d_hi / dt)
+        lb = np.where(d_lo > 0, -np.minimum(self.gain * d_lo / dt, self._braking(d_lo, dt)),
+                      -self.gain * d_lo / dt)
+        ub = np.clip(ub, -self.v_max, self.v_max)
+        lb = np.clip(lb, -self.v_max, self.v_max)
+        crossed = lb > ub
+        mid = 0.5 * (lb + ub)
+        lb = np.where(crossed, mid, lb)
+        ub = np.where(crossed, mid, ub)
+
+        la = qd - self.a_max * dt
+        ua = qd + self.a_max * dt
+        lo = np.maximum(lb, la)
+        hi = np.minimum(ub, ua)
+        # Intervals that miss each other: decelerate as hard as allowed toward the safe set.
+        too_fast_up = la > ub
+        too_fast_down = ua < lb
+        lo = np.where(too_fast_up, la, np.where(too_fast_down, ua, lo))
+        hi = np.where(too_fast_up, la, np.where(too_fast_down, ua, hi))
+        return VelocityBounds(lo, hi)

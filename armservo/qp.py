@@ -1,0 +1,157 @@
+"""Joint-velocity resolution as a box-constrained QP, one per camera frame (DESIGN §5).
+
+Problem: ``min_q̇ ½ q̇ᵀ H q̇ + gᵀ q̇  s.t.  lb <= q̇ <= ub``. The servo builds ``H, g`` from the task
+``J q̇ ≈ -λ e`` (see :func:`task_cost`). The default backend is OSQP in a persistent,
+warm-started workspace (set up once, ``update`` each tick); any installed ``qpsolvers`` backend
+can be selected by name. A failed or non-finite solution never becomes the command.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import qpsolvers
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from armservo.limits import VelocityBounds
+
+FloatArray = NDArray[np.float64]
+
+
+class QPStatus(str, enum.Enum):
+    """Outcome of one solve."""
+
+    SOLVED = "solved"
+    #: The backend failed or returned a non-finite or out-of-bounds vector; the command is the
+    #: bound-respecting velocity closest to zero (decelerate).
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class QPResult:
+    """One solve: the command and what happened.
+
+    Attributes:
+        qdot: joint velocity (n,) [rad/s], always finite and within the bounds.
+        status: :class:`QPStatus`.
+        detail: the backend's own status text.
+    """
+
+    qdot: FloatArray
+    status: QPStatus
+    detail: str
+
+
+def task_cost(
+    J: FloatArray,
+    e: FloatArray,
+    gain: float,
+    damping: float,
+    posture_weight: float = 0.0,
+    qdot_posture: FloatArray | None = None,
+    nullspace: FloatArray | None = None,
+    weights: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """``H, g`` of ``½‖W(J q̇ + λe)‖² + ½μ‖q̇‖² + ½ε‖N(q̇ - q̇_posture)‖²``.
+
+    The posture term acts only through ``N``, an orthonormal basis (r, n) of the task's null
+    space: it steers the redundant motion without slowing (damping) or biasing the task.
+
+    Args:
+        J: (m, n) task Jacobian ``L J_c`` [1/rad].
+        e: (m,) task error [-].
+        gain: λ [1/s].
+        damping: μ (Levenberg-Marquardt damping) [-].
+        posture_weight: ε [-].
+        qdot_posture: (n,) posture velocity [rad/s].
+        nullspace: (r, n) basis N; None means the identity (plain posture regularisation).
+        weights: (m,) diagonal of W, default ones.
+    """
+    n = J.shape[1]
+    Jw = J if weights is None else J * weights[:, None]
+    ew = e if weights is None else e * weights
+    H = Jw.T @ Jw + damping * np.eye(n)
+    g = gain * (Jw.T @ ew)
+    if posture_weight > 0:
+        NtN = np.eye(n) if nullspace is None else nullspace.T @ nullspace
+        H = H + posture_weight * NtN
+        if qdot_posture is not None:
+            g = g - posture_weight * (NtN @ qdot_posture)
+    return H, g
+
+
+class QPSolver:
+    """Box-constrained QP solver with a uniform interface over backends.
+
+    Args:
+        n: number of variables.
+        solver: ``"osqp"`` (persistent warm-started workspace) or any name in
+            ``qpsolvers.available_solvers``.
+        eps: absolute and relative tolerance for OSQP.
+
+    Raises:
+        ValueError: unknown or uninstalled solver (the message lists the available ones).
+    """
+
+    def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-9) -> None:
+        if not isinstance(solver, str):
+            raise TypeError(f"solver must be a string, got {type(solver).__name__}")
+        available = sorted(set(qpsolvers.available_solvers) | {"osqp"})
+        if solver not in available:
+            raise ValueError(f"unknown QP solver {solver!r}; available: {', '.join(available)}")
+        self.n = int(n)
+        self.solver = solver
+        self.eps = float(eps)
+        self._osqp: osqp.OSQP | None = None
+        rows, cols = np.triu_indices(self.n)
+        order = np.lexsort((rows, cols))  # CSC data order: by column, then row
+        self._rows, self._cols = rows[order], cols[order]
+        # bound-violation tolerance before a solution counts as failed
+        self._tol = 1e-6
+
+    def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
+                    ) -> tuple[FloatArray | None, str]:
+        Px = H[self._rows, self._cols]
+        if self._osqp is None:
+            # Dense upper-triangular pattern, built explicitly so that zeros stay in the pattern
+            # and later updates of Px keep the same layout.
+            P = sp.csc_matrix((Px, (self._rows, self._cols)), shape=(self.n, self.n))
+            self._osqp = osqp.OSQP()
+            self._osqp.setup(P, g, sp.identity(self.n, format="csc"), lb, ub,
+                             eps_abs=self.eps, eps_rel=self.eps, polish=False, verbose=False,
+                             warm_starting=True, max_iter=10000, check_termination=10)
+        else:
+            self._osqp.update(Px=Px, q=g, l=lb, u=ub)
+        res = self._osqp.solve()
+        status = str(res.info.status)
+        if res.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED,
+                                       osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
+            return None, status
+        return np.asarray(res.x, dtype=float), status
+
+    def solve(self, H: ArrayLike, g: ArrayLike, bounds: VelocityBounds) -> QPResult:
+        """Solve ``min ½xᵀHx + gᵀx, lb <= x <= ub``; never returns NaN or an out-of-bound x."""
+        H = np.asarray(H, dtype=float)
+        g = np.asarray(g, dtype=float)
+        lb, ub = bounds.lb, bounds.ub
+        fallback = bounds.rest_command()
+        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
+            return QPResult(fallback, QPStatus.FAILED, "non-finite cost")
+        try:
+            if self.solver == "osqp":
+                x, detail = self._solve_osqp(H, g, lb, ub)
+            else:
+                x = qpsolvers.solve_qp(0.5 * (H + H.T), g, lb=lb, ub=ub, solver=self.solver)
+                detail = "solved" if x is not None else "no solution"
+        except Exception as exc:  # a backend error must not crash the control loop
+            self._osqp = None  # rebuild the workspace next tick
+            return QPResult(fallback, QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
+        if x is None or x.shape != lb.shape or not np.all(np.isfinite(x)):
+            return QPResult(fallback, QPStatus.FAILED, detail)
+        if np.any(x < lb - self._tol) or np.any(x > ub + self._tol):
+            return QPResult(fallback, QPStatus.FAILED, f"{detail}: solution out of bounds")
+        return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)

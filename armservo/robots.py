@@ -1,0 +1,225 @@
+"""Per-robot configuration files (``robots/*.toml``) and example-robot-data lookup.
+
+A robot file names the URDF inside example-robot-data, the joints to lock, the camera's parent
+frame and mount transform, the home posture and the joint velocity/acceleration limits. See
+``robots/README.md`` for the schema. Files are resolved at run time from the installed
+example-robot-data distribution (``importlib.metadata``); nothing is downloaded.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import os
+import tomllib
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+_ERD = "example-robot-data"
+_ENV_DIR = "ARMSERVO_ROBOTS_DIR"
+
+
+class RobotConfigError(ValueError):
+    """A robot configuration file is malformed or does not match its URDF."""
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Parsed content of one ``robots/<name>.toml`` file.
+
+    Attributes:
+        name: robot name (the file stem).
+        path: the file it came from.
+        urdf: absolute path of the URDF.
+        package_dirs: folders that resolve ``package://`` mesh URIs.
+        locked_joints: joint names removed from the model (held at ``locked_positions``).
+        locked_positions: position of each locked joint [rad or m].
+        camera_parent: frame the camera is mounted on.
+        camera_mount: parent frame <- camera optical frame (z forward, x right, y down).
+        q_home: home posture [rad], the camera looking forward.
+        velocity_limits: per joint [rad/s], or None for the URDF's.
+        acceleration_limits: per joint [rad/s²].
+        description: free text.
+    """
+
+    name: str
+    path: Path
+    urdf: Path
+    package_dirs: tuple[Path, ...]
+    locked_joints: tuple[str, ...]
+    locked_positions: tuple[float, ...]
+    camera_parent: str
+    camera_mount: pin.SE3
+    q_home: tuple[float, ...]
+    velocity_limits: tuple[float, ...] | None
+    acceleration_limits: tuple[float, ...]
+    description: str = ""
+
+
+def robots_dir() -> Path:
+    """Folder holding the robot files.
+
+    Order: ``$ARMSERVO_ROBOTS_DIR``; ``robots/`` shipped inside the installed wheel; the
+    repository's top-level ``robots/`` (editable install / source checkout).
+    """
+    env = os.environ.get(_ENV_DIR)
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "robots", here.parent / "robots"):
+        if candidate.is_dir():
+            return candidate
+    raise FileNotFoundError(
+        f"no robots/ folder found next to {here}; set ${_ENV_DIR} to the folder of robot files"
+    )
+
+
+def available_robots(directory: Path | None = None) -> list[str]:
+    """Names of the configured robots (the ``*.toml`` stems), sorted."""
+    d = directory if directory is not None else robots_dir()
+    return sorted(p.stem for p in d.glob("*.toml"))
+
+
+@cache
+def example_robot_data_dir() -> Path:
+    """The installed ``share/example-robot-data`` folder (holds ``robots/<..>_description``)."""
+    try:
+        dist = importlib.metadata.distribution(_ERD)
+    except importlib.metadata.PackageNotFoundError:
+        raise FileNotFoundError(
+            "example-robot-data is not installed (pip install example-robot-data)"
+        ) from None
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        if "example-robot-data" in parts and "robots" in parts:
+            i = parts.index("example-robot-data")
+            if i > 0 and parts[i - 1] == "share":
+                return Path(str(dist.locate_file(Path(*parts[: i + 1])))).resolve()
+    raise FileNotFoundError("example-robot-data is installed but ships no share/ folder of robots")
+
+
+def resolve_example_robot_data(relative: str) -> tuple[Path, tuple[Path, ...]]:
+    """Absolute path of ``robots/<relative>`` inside example-robot-data, and its package dirs."""
+    root = example_robot_data_dir()
+    path = root / "robots" / relative
+    if not path.is_file():
+        raise FileNotFoundError(f"{relative!r} is not a file of example-robot-data ({root})")
+    # Mesh URIs read package://example-robot-data/robots/...: the package dir is share/.
+    return path, (root.parent,)
+
+
+def _get(table: dict[str, Any], key: str, kind: type | tuple[type, ...], path: Path) -> Any:
+    if key not in table:
+        raise RobotConfigError(f"{path}: missing key {key!r} (present: {sorted(table)})")
+    value = table[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        raise RobotConfigError(f"{path}: key {key!r} has the wrong type ({type(value).__name__})")
+    return value
+
+
+def _floats(value: Any, key: str, path: Path, size: int | None = None) -> tuple[float, ...]:
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        raise RobotConfigError(f"{path}: key {key!r} must be a list of numbers")
+    if size is not None and len(value) != size:
+        raise RobotConfigError(f"{path}: key {key!r} must have {size} numbers, got {len(value)}")
+    if not all(math.isfinite(v) for v in value):
+        raise RobotConfigError(f"{path}: key {key!r} must contain finite numbers")
+    return tuple(float(v) for v in value)
+
+
+def _mount(table: Any, path: Path) -> pin.SE3:
+    if not isinstance(table, dict):
+        raise RobotConfigError(f"{path}: [camera] mount must be a table")
+    xyz = np.array(_floats(table.get("xyz", [0.0, 0.0, 0.0]), "camera.xyz", path, 3))
+    rpy = np.array(_floats(table.get("rpy", [0.0, 0.0, 0.0]), "camera.rpy", path, 3))
+    unknown = set(table) - {"parent", "xyz", "rpy"}
+    if unknown:
+        raise RobotConfigError(f"{path}: unknown keys in [camera]: {sorted(unknown)}")
+    return pin.SE3(pin.rpy.rpyToMatrix(rpy), xyz)
+
+
+def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -> RobotConfig:
+    """Read and check one robot file.
+
+    Args:
+        name_or_path: a configured robot name (see :func:`available_robots`) or a path to a
+            ``.toml`` file.
+        directory: where to look up names (default :func:`robots_dir`).
+
+    Raises:
+        ValueError: unknown robot name (the message lists the known ones).
+        RobotConfigError: malformed file (the message names the file and the key).
+    """
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.is_file():
+        path = p
+    else:
+        d = directory if directory is not None else robots_dir()
+        path = d / f"{name_or_path}.toml"
+        if not path.is_file():
+            known = ", ".join(available_robots(d)) or "none"
+            raise ValueError(f"unknown robot {str(name_or_path)!r}; known robots: {known}")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotConfigError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise RobotConfigError(f"{path}: cannot read: {exc}") from None
+
+    allowed = {"description", "urdf", "locked_joints", "camera", "q_home", "limits"}
+    unknown = set(data) - allowed
+    if unknown:
+        raise RobotConfigError(f"{path}: unknown keys {sorted(unknown)} (allowed: {sorted(allowed)})")
+
+    urdf_spec = _get(data, "urdf", str, path)
+    if urdf_spec.startswith(f"{_ERD}:"):
+        try:
+            urdf, package_dirs = resolve_example_robot_data(urdf_spec.split(":", 1)[1])
+        except FileNotFoundError as exc:
+            raise RobotConfigError(f"{path}: key 'urdf': {exc}") from None
+    else:
+        urdf = (path.parent / urdf_spec).resolve()
+        if not urdf.is_file():
+            raise RobotConfigError(f"{path}: key 'urdf': no file {urdf}")
+        package_dirs = (urdf.parent,)
+
+    locked = data.get("locked_joints", {})
+    if not isinstance(locked, dict):
+        raise RobotConfigError(f"{path}: key 'locked_joints' must be a table name = position")
+    for k, v in locked.items():
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise RobotConfigError(f"{path}: locked_joints.{k} must be a number")
+
+    camera = _get(data, "camera", dict, path)
+    parent = _get(camera, "parent", str, path)
+    limits = _get(data, "limits", dict, path)
+    unknown = set(limits) - {"velocity", "acceleration"}
+    if unknown:
+        raise RobotConfigError(f"{path}: unknown keys in [limits]: {sorted(unknown)}")
+    velocity = _floats(limits["velocity"], "limits.velocity", path) if "velocity" in limits else None
+    acceleration = _floats(_get(limits, "acceleration", list, path), "limits.acceleration", path)
+    for key, vals in (("limits.velocity", velocity or ()), ("limits.acceleration", acceleration)):
+        if any(v <= 0 for v in vals):
+            raise RobotConfigError(f"{path}: key {key!r} must be > 0")
+
+    return RobotConfig(
+        name=path.stem,
+        path=path,
+        urdf=urdf,
+        package_dirs=package_dirs,
+        locked_joints=tuple(locked),
+        locked_positions=tuple(float(v) for v in locked.values()),
+        camera_parent=parent,
+        camera_mount=_mount(camera, path),
+        q_home=_floats(_get(data, "q_home", list, path), "q_home", path),
+        velocity_limits=velocity,
+        acceleration_limits=acceleration,
+        description=str(data.get("description", "")),
+    )

@@ -1,0 +1,261 @@
+"""The visual servo loop: per camera frame, observations -> error law -> QP -> joint velocity.
+
+``VisualServo.step(t, q, pixels)`` sees only what a real eye-in-hand system has (DESIGN §2): a
+timestamp, the joint positions and the pixel positions of the markers (NaN rows when unseen).
+It composes the law's interaction matrix with the camera Jacobian, ``J = L J_c(q)``, and solves
+
+    min ½‖J q̇ + λe‖² + ½μ‖q̇‖² + ½ε‖N(q̇ - q̇_posture)‖²   s.t.  lb <= q̇ <= ub
+
+(DESIGN §5), where the bounds come from :mod:`armservo.limits` and the posture term, weighted
+through the task's null space ``N`` (``½ε‖N(q̇ - q̇_posture)‖²``), pulls the redundant motion
+toward the home posture without slowing or biasing the task.
+Whenever it cannot act (too few markers, untrustworthy traces, a failed QP, bad data) it returns
+the admissible command closest to zero: the arm decelerates to rest within its limits.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from armservo._validate import as_points, positive
+from armservo.arm import Arm
+from armservo.camera import Camera
+from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, make_law
+from armservo.limits import JointLimits, VelocityBounds
+from armservo.qp import QPSolver, QPStatus, task_cost
+
+FloatArray = NDArray[np.float64]
+
+
+class ServoStatus(str, enum.Enum):
+    """What the servo did this tick."""
+
+    #: Servoing on the law's task.
+    OK = "ok"
+    #: Target seen as still: servoing as classic IBVS on the points themselves.
+    STILL_TARGET = "still_target"
+    #: The law had no task (see ``law_status``): decelerating to rest.
+    HOLD = "hold"
+    #: The QP failed: decelerating to rest.
+    QP_FAILED = "qp_failed"
+    #: Timestamp not finite or not after the previous one: frame ignored, decelerating.
+    BAD_TIMESTAMP = "bad_timestamp"
+    #: Joint positions not finite: frame ignored, decelerating from the last good posture.
+    BAD_JOINTS = "bad_joints"
+
+
+@dataclass(frozen=True)
+class ServoOutput:
+    """Result of one :meth:`VisualServo.step`.
+
+    Attributes:
+        t: timestamp of the frame [s].
+        qdot: joint velocity to hold until the next frame (nv,) [rad/s]; always finite and
+            within the position, velocity and acceleration bounds.
+        status: :class:`ServoStatus`.
+        law_status: the law's own :class:`~armservo.laws.LawStatus`.
+        error: task error (m,) [-] (normalised units), empty when the law had no task.
+        image_error_px: RMS over markers of the image residual to the desired points [px]
+            (NaN when unknown).
+        n_visible: markers seen in this frame.
+        camera_twist: commanded camera twist ``J_c q̇`` (6,) [m/s, rad/s] in the camera frame.
+        features_px: (k, 2) the points the law servoes on [px] (NaN where none).
+        qp_detail: the QP backend's status text ("" when no QP was solved).
+        info: law diagnostics.
+    """
+
+    t: float
+    qdot: FloatArray
+    status: ServoStatus
+    law_status: LawStatus
+    error: FloatArray
+    image_error_px: float
+    n_visible: int
+    camera_twist: FloatArray
+    features_px: FloatArray
+    qp_detail: str = ""
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class VisualServo:
+    """Image-based visual servo of an eye-in-hand arm.
+
+    Args:
+        arm: the arm (kinematics and limits).
+        camera: intrinsics of the eye-in-hand camera.
+        desired_pixels: (k, 2) desired marker positions [px], finite.
+        depth: depth estimate Ẑ [m] used in the interaction matrices (the standoff of the
+            desired view); the controller never reads true depth.
+        law: error law name (see :data:`armservo.laws.LAWS`) or an :class:`ErrorLaw`.
+        dt: camera frame period [s]; the command is held for dt.
+        solver: ``"osqp"`` or any installed qpsolvers backend name.
+        gain: λ [1/s], the exponential decay rate asked of the error.
+        damping: μ, Levenberg-Marquardt damping of the QP [-].
+        posture_weight: ε, weight of the pull to the home posture, which acts in the task's
+            null space only [-].
+        posture_gain: rate of that pull [1/s].
+        position_margin: kept from the joint position limits [rad].
+        velocity_scale: fraction of the joint velocity limits the servo may use.
+        law_options: passed to the law's constructor.
+
+    Raises:
+        ValueError / TypeError: wrong shapes, non-finite desired pixels, bad numbers, unknown
+            law or solver; the message names the argument.
+    """
+
+    def __init__(
+        self,
+        arm: Arm,
+        camera: Camera,
+        desired_pixels: ArrayLike,
+        depth: float = 0.4,
+        law: str | ErrorLaw = "classic",
+        dt: float = 1.0 / 30.0,
+        solver: str = "osqp",
+        *,
+        gain: float = 1.5,
+        damping: float = 1e-6,
+        posture_weight: float = 1.0,
+        posture_gain: float = 1.0,
+        position_margin: float = 0.02,
+        velocity_scale: float = 1.0,
+        **law_options: Any,
+    ) -> None:
+        if not isinstance(arm, Arm):
+            raise TypeError(f"arm must be an armservo.Arm, got {type(arm).__name__}")
+        if not isinstance(camera, Camera):
+            raise TypeError(f"camera must be an armservo.Camera, got {type(camera).__name__}")
+        desired = as_points(desired_pixels, 2, "desired_pixels", allow_nan=False)
+        if desired.shape[0] == 0:
+            raise ValueError("desired_pixels must hold at least one marker")
+        self.arm = arm
+        self.camera = camera
+        self.desired_pixels = desired
+        self.desired = camera.to_normalized(desired)
+        self.k = desired.shape[0]
+        self.depth = positive(depth, "depth")
+        self.dt = positive(dt, "dt")
+        self.gain = positive(gain, "gain")
+        self.damping = float(damping)
+        self.posture_weight = float(posture_weight)
+        self.posture_gain = float(posture_gain)
+        if min(self.damping, self.posture_weight, self.posture_gain) < 0:
+            raise ValueError("damping, posture_weight and posture_gain must be >= 0")
+        self.law = make_law(law, **law_options)
+        self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,
+                                  position_margin=position_margin, velocity_scale=velocity_scale)
+        self.qp = QPSolver(arm.nv, solver)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous command, timestamps and the law's state."""
+        self._qdot_prev = np.zeros(self.arm.nv)
+        self._t_prev = -math.inf
+        self._q_prev: FloatArray | None = None
+        self.law.reset()
+
+    @property
+    def last_command(self) -> FloatArray:
+        """The command returned by the previous step [rad/s]."""
+        return self._qdot_prev.copy()
+
+    def _clean_pixels(self, pixels: ArrayLike) -> FloatArray:
+        p = as_points(pixels, 2, "pixels", rows=self.k).copy()
+        # Non-finite or absurd coordinates are treated as unseen markers, never as data.
+        w, h = self.camera.width, self.camera.height
+        with np.errstate(invalid="ignore"):
+            bad = ~np.all(np.isfinite(p), axis=1) | (np.abs(p[:, 0] - 0.5 * w) > 2 * w) | (
+                np.abs(p[:, 1] - 0.5 * h) > 2 * h)
+        p[bad] = np.nan
+        return p
+
+    def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, law: LawOutput | None,
+              n_visible: int, detail: str = "") -> ServoOutput:
+        if q is None:
+            # No posture known yet: only the acceleration limit applies.
+            a = self.limits.a_max * self.dt
+            qdot = np.clip(np.zeros(self.arm.nv), self._qdot_prev - a, self._qdot_prev + a)
+        else:
+            qdot = self.limits.bounds(q, self._qdot_prev, self.dt).rest_command()
+        return self._finish(t, q, qdot, status, law, n_visible, detail)
+
+    def _finish(self, t: float, q: FloatArray | None, qdot: FloatArray, status: ServoStatus,
+                law: LawOutput | None, n_visible: int, detail: str = "",
+                Jc: FloatArray | None = None) -> ServoOutput:
+        self._qdot_prev = qdot
+        if Jc is None and q is not None:
+            Jc = self.arm.camera_jacobian(q)
+        twist = Jc @ qdot if Jc is not None else np.zeros(6)
+        nan = np.full((self.k, 2), np.nan)
+        if law is None:
+            return ServoOutput(t, qdot, status, LawStatus.TOO_FEW_MARKERS, np.zeros(0), math.nan,
+                               n_visible, twist, nan, detail)
+        res = law.residual[np.all(np.isfinite(law.residual), axis=1)]
+        scale = np.array([self.camera.fx, self.camera.fy])
+        img_err = float(np.sqrt(np.mean(np.sum((res * scale) ** 2, axis=1)))) if len(res) else math.nan
+        return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
+                           self.camera.to_pixels(law.features), detail, law.info)
+
+    def step(self, t: float, q: ArrayLike, pixels: ArrayLike) -> ServoOutput:
+        """One camera frame.
+
+        Args:
+            t: capture timestamp [s], increasing.
+            q: joint positions at capture (nq,) [rad].
+            pixels: (k, 2) marker positions [px], NaN rows for unseen markers.
+
+        Returns:
+            :class:`ServoOutput`; ``out.qdot`` is the joint velocity to hold for ``dt``.
+
+        Raises:
+            ValueError / TypeError: wrong shapes or types (API misuse). Bad *values* (NaN
+                joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
+        """
+        q_arr = np.asarray(q, dtype=float) if not isinstance(q, np.ndarray) else q.astype(float)
+        if q_arr.shape != (self.arm.nq,):
+            raise ValueError(f"q must have shape ({self.arm.nq},), got {q_arr.shape}")
+        px = self._clean_pixels(pixels)
+        n_visible = int(np.all(np.isfinite(px), axis=1).sum())
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise TypeError(f"t must be a number, got {t!r}") from None
+        if not np.all(np.isfinite(q_arr)):
+            return self._hold(t, self._q_prev, ServoStatus.BAD_JOINTS, None, n_visible)
+        if not math.isfinite(t) or t <= self._t_prev:
+            return self._hold(t, q_arr, ServoStatus.BAD_TIMESTAMP, None, n_visible)
+        self._t_prev = t
+        self._q_prev = q_arr.copy()
+
+        pose, Jc = self.arm.camera_kinematics(q_arr)
+        law = self.law.compute(LawInput(t, self.camera.to_normalized(px), self.desired,
+                                        self.depth, pose, q_arr))
+        bounds = self.limits.bounds(q_arr, self._qdot_prev, self.dt)
+        if not law.active:
+            return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.HOLD, law,
+                                n_visible, Jc=Jc)
+        J = law.L @ Jc
+        H, g = task_cost(J, law.error, self.gain, self.damping, self.posture_weight,
+                         self.posture_gain * (self.arm.q_home - q_arr), self._nullspace(J))
+        res = self.qp.solve(H, g, bounds)
+        if res.status is not QPStatus.SOLVED:
+            return self._finish(t, q_arr, res.qdot, ServoStatus.QP_FAILED, law, n_visible,
+                                res.detail, Jc=Jc)
+        status = ServoStatus.STILL_TARGET if law.status is LawStatus.STILL_TARGET else ServoStatus.OK
+        return self._finish(t, q_arr, res.qdot, status, law, n_visible, res.detail, Jc=Jc)
+
+    def _nullspace(self, J: FloatArray) -> FloatArray:
+        """Orthonormal basis (r, n) of the null space of the task Jacobian."""
+        _, S, Vt = np.linalg.svd(J, full_matrices=True)
+        rank = int(np.sum(S > 1e-6 * max(S[0], 1e-12))) if S.size else 0
+        return Vt[rank:]
+
+    def bounds(self, q: ArrayLike) -> VelocityBounds:
+        """The velocity bounds the next step would use at posture q (for inspection)."""
+        return self.limits.bounds(self.arm.check_q(q), self._qdot_prev, self.dt)

@@ -1,0 +1,157 @@
+"""World simulation: renders what the camera sees and integrates the arm (DESIGN §6).
+
+The world owns the truth (target geometry and motion); it renders pixels from the true camera
+pose with image bounds, face occlusion and optional Gaussian pixel noise, and integrates
+``q += q̇·dt`` (zero-order hold at the camera rate). The servo only gets ``(t, q, pixels)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from armservo.arm import Arm
+from armservo.camera import Camera
+from armservo.servo import ServoOutput, VisualServo
+from armservo.target import RigidTarget
+
+FloatArray = NDArray[np.float64]
+
+
+class World:
+    """A camera on an arm looking at a target.
+
+    Args:
+        arm, camera, target: the scene.
+        noise_px: standard deviation of the Gaussian pixel noise [px].
+        seed: noise seed.
+        facing_cos: a marker is visible when the cosine between its face normal and the
+            direction to the camera exceeds this.
+        margin_px: markers closer than this to the image border are not detected [px].
+    """
+
+    def __init__(self, arm: Arm, camera: Camera, target: RigidTarget, noise_px: float = 0.0,
+                 seed: int = 0, facing_cos: float = 0.1, margin_px: float = 0.0) -> None:
+        if noise_px < 0 or not np.isfinite(noise_px):
+            raise ValueError(f"noise_px must be finite and >= 0, got {noise_px}")
+        self.arm, self.camera, self.target = arm, camera, target
+        self.noise_px = float(noise_px)
+        self.rng = np.random.default_rng(seed)
+        self.facing_cos = float(facing_cos)
+        self.margin_px = float(margin_px)
+
+    def markers_camera(self, t: float, q: ArrayLike) -> FloatArray:
+        """(k, 3) true marker positions in the camera frame [m]."""
+        T = self.arm.camera_pose(q)
+        return (self.target.markers_world(t) - T.translation) @ T.rotation
+
+    def visible(self, t: float, q: ArrayLike) -> NDArray[np.bool_]:
+        """(k,) which markers face the camera and lie inside the image."""
+        T = self.arm.camera_pose(q)
+        P = self.target.markers_world(t)
+        px = self.camera.project((P - T.translation) @ T.rotation)
+        ok = self.camera.in_image(px, self.margin_px)
+        n = self.target.normals_world(t)
+        if n is not None:
+            to_cam = T.translation - P
+            cosang = np.sum(n * to_cam, axis=1) / np.linalg.norm(to_cam, axis=1)
+            ok &= cosang > self.facing_cos
+        return ok
+
+    def true_pixels(self, t: float, q: ArrayLike) -> FloatArray:
+        """(k, 2) noiseless projections [px] whether visible or not (NaN behind the camera)."""
+        return self.camera.project(self.markers_camera(t, q))
+
+    def observe(self, t: float, q: ArrayLike) -> FloatArray:
+        """(k, 2) what the camera reports [px]: noisy, NaN rows for markers not visible."""
+        px = self.true_pixels(t, q)
+        if self.noise_px > 0:
+            px = px + self.rng.normal(scale=self.noise_px, size=px.shape)
+        px[~self.visible(t, q)] = np.nan
+        return px
+
+
+@dataclass(frozen=True)
+class SimulationLog:
+    """Everything that happened in a closed-loop run (arrays over N ticks).
+
+    Attributes:
+        t: (N,) [s]. q: (N, nq) [rad] at each frame. qdot: (N, nv) command [rad/s].
+        camera_poses: (N, 4, 4) world <- camera. pixels: (N, k, 2) observations [px].
+        true_pixels: (N, k, 2) noiseless projections [px]. status: (N,) servo status strings.
+        image_error_px: (N,) servo-reported image error [px]. outputs: the ServoOutputs.
+        dt: frame period [s].
+    """
+
+    t: FloatArray
+    q: FloatArray
+    qdot: FloatArray
+    camera_poses: FloatArray
+    pixels: FloatArray
+    true_pixels: FloatArray
+    status: tuple[str, ...]
+    image_error_px: FloatArray
+    outputs: tuple[ServoOutput, ...]
+    dt: float
+
+    @property
+    def final_q(self) -> FloatArray:
+        """Joint positions after the last command was held for dt."""
+        return self.q[-1] + self.qdot[-1] * self.dt
+
+
+def simulate(
+    servo: VisualServo,
+    world: World,
+    q0: ArrayLike,
+    duration: float,
+    *,
+    callback: Callable[[int, ServoOutput, FloatArray], None] | None = None,
+    stop: Callable[[int, ServoOutput], bool] | None = None,
+) -> SimulationLog:
+    """Run the closed loop for ``duration`` [s] at the servo's frame period.
+
+    Args:
+        servo: the controller (reset before the run).
+        world: the simulated scene.
+        q0: initial joint positions.
+        duration: simulated time [s].
+        callback: called after each tick with (index, output, q) (for viewers, progress).
+        stop: return True to end the run early.
+    """
+    dt = servo.dt
+    arm = world.arm
+    q = arm.check_q(q0).copy()
+    n = int(round(duration / dt))
+    servo.reset()
+    ts, qs, qds, poses, pxs, tpxs, st, err, outs = [], [], [], [], [], [], [], [], []
+    for i in range(n):
+        t = i * dt
+        px = world.observe(t, q)
+        out = servo.step(t, q, px)
+        ts.append(t)
+        qs.append(q.copy())
+        qds.append(out.qdot)
+        poses.append(arm.camera_pose(q).homogeneous)
+        pxs.append(px)
+        tpxs.append(world.true_pixels(t, q))
+        st.append(out.status.value)
+        err.append(out.image_error_px)
+        outs.append(out)
+        if callback is not None:
+            callback(i, out, q)
+        q = arm.integrate(q, out.qdot, dt)
+        if stop is not None and stop(i, out):
+            break
+    return SimulationLog(np.array(ts), np.array(qs), np.array(qds), np.array(poses),
+                         np.array(pxs), np.array(tpxs), tuple(st), np.array(err), tuple(outs), dt)
+
+
+def se3_from_matrix(M: ArrayLike) -> pin.SE3:
+    """pin.SE3 from a 4x4 homogeneous matrix."""
+    A = np.asarray(M, dtype=float)
+    return pin.SE3(A[:3, :3], A[:3, 3])

@@ -1,0 +1,120 @@
+"""Targets of the world simulation: rigid marker sets that may spin about one fixed axis.
+
+Ground truth lives here (pose, axis, rate, phase). The controller never imports this module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Box:
+    """A box of the target's visual geometry, in the body frame.
+
+    Attributes:
+        size: edge lengths (3,) [m].
+        placement: body <- box centre.
+        color: RGB in [0, 1].
+    """
+
+    size: tuple[float, float, float]
+    placement: pin.SE3
+    color: tuple[float, float, float] = (0.7, 0.7, 0.7)
+
+
+@dataclass(frozen=True)
+class RigidTarget:
+    """A rigid body with markers, spinning at a constant rate about an axis through its origin.
+
+    ``T_world_body(t) = [exp(ω(t) âxis) R0 | p0]`` with ``ω(t) = rate·t + phase0``.
+
+    Attributes:
+        markers: (k, 3) marker positions in the body frame [m].
+        normals: (k, 3) outward unit normals of the faces carrying them (body frame); a marker
+            is visible only when its face points at the camera. None: always facing.
+        placement: world <- body at phase 0 (R0, p0).
+        axis: spin axis (3,) in the world frame (unit; normalised on construction).
+        rate: spin rate [rad/s] (0: a still target).
+        phase0: phase at t = 0 [rad].
+        boxes: visual geometry (for viewers only).
+        name: a label.
+    """
+
+    markers: FloatArray
+    normals: FloatArray | None = None
+    placement: pin.SE3 = field(default_factory=pin.SE3.Identity)
+    axis: FloatArray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    rate: float = 0.0
+    phase0: float = 0.0
+    boxes: tuple[Box, ...] = ()
+    name: str = "target"
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.markers, dtype=float)
+        if m.ndim != 2 or m.shape[1] != 3 or m.shape[0] == 0 or not np.all(np.isfinite(m)):
+            raise ValueError(f"markers must be a finite (k, 3) array, got shape {m.shape}")
+        object.__setattr__(self, "markers", m)
+        if self.normals is not None:
+            n = np.asarray(self.normals, dtype=float)
+            if n.shape != m.shape or not np.all(np.isfinite(n)):
+                raise ValueError("normals must be a finite array shaped like markers")
+            norm = np.linalg.norm(n, axis=1, keepdims=True)
+            if np.any(norm < 1e-12):
+                raise ValueError("normals must be non-zero")
+            object.__setattr__(self, "normals", n / norm)
+        a = np.asarray(self.axis, dtype=float)
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+            raise ValueError("axis must be a finite non-zero 3-vector")
+        object.__setattr__(self, "axis", a / np.linalg.norm(a))
+        if not np.isfinite(self.rate) or not np.isfinite(self.phase0):
+            raise ValueError("rate and phase0 must be finite")
+
+    @property
+    def k(self) -> int:
+        """Number of markers."""
+        return int(self.markers.shape[0])
+
+    @property
+    def center(self) -> FloatArray:
+        """Point of the spin axis (the body origin) in the world frame [m]."""
+        return np.array(self.placement.translation)
+
+    def spin_rotation(self, t: float) -> FloatArray:
+        """World-frame rotation by the spin angle at time t."""
+        return np.array(pin.exp3(self.axis * (self.rate * t + self.phase0)))
+
+    def pose(self, t: float) -> pin.SE3:
+        """world <- body at time t [s]."""
+        return pin.SE3(self.spin_rotation(t) @ self.placement.rotation, self.placement.translation)
+
+    def markers_world(self, t: float) -> FloatArray:
+        """(k, 3) marker positions in the world frame at time t [m]."""
+        T = self.pose(t)
+        return self.markers @ T.rotation.T + T.translation
+
+    def normals_world(self, t: float) -> FloatArray | None:
+        """(k, 3) face normals in the world frame at time t, or None."""
+        if self.normals is None:
+            return None
+        return self.normals @ self.pose(t).rotation.T
+
+    def with_motion(self, axis: ArrayLike | None = None, rate: float | None = None,
+                    phase0: float | None = None) -> RigidTarget:
+        """A copy with another spin axis, rate or phase."""
+        return RigidTarget(self.markers, self.normals, self.placement,
+                           self.axis if axis is None else np.asarray(axis, dtype=float),
+                           self.rate if rate is None else float(rate),
+                           self.phase0 if phase0 is None else float(phase0), self.boxes, self.name)
+
+
+def square_markers(side: float = 0.1) -> FloatArray:
+    """The paper's target: the 4 corners of a square of edge ``side`` [m] in the z = 0 plane."""
+    h = 0.5 * side
+    return np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
