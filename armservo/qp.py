@@ -15,6 +15,7 @@ import numpy as np
 import osqp
 import qpsolvers
 import scipy.sparse as sp
+from scipy.optimize import lsq_linear
 from numpy.typing import ArrayLike, NDArray
 
 from armservo.limits import VelocityBounds
@@ -97,7 +98,7 @@ class QPSolver:
         ValueError: unknown or uninstalled solver (the message lists the available ones).
     """
 
-    def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-9) -> None:
+    def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-8) -> None:
         if not isinstance(solver, str):
             raise TypeError(f"solver must be a string, got {type(solver).__name__}")
         available = sorted(set(qpsolvers.available_solvers) | {"osqp"})
@@ -122,8 +123,8 @@ class QPSolver:
             P = sp.csc_matrix((Px, (self._rows, self._cols)), shape=(self.n, self.n))
             self._osqp = osqp.OSQP()
             self._osqp.setup(P, g, sp.identity(self.n, format="csc"), lb, ub,
-                             eps_abs=self.eps, eps_rel=self.eps, polish=False, verbose=False,
-                             warm_starting=True, max_iter=10000, check_termination=10)
+                             eps_abs=self.eps, eps_rel=self.eps, polishing=False, verbose=False,
+                             warm_starting=True, max_iter=4000)
         else:
             self._osqp.update(Px=Px, q=g, l=lb, u=ub)
         res = self._osqp.solve()
@@ -132,6 +133,26 @@ class QPSolver:
                                        osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
             return None, status
         return np.asarray(res.x, dtype=float), status
+
+    @staticmethod
+    def _bounded_least_squares(H: FloatArray, g: FloatArray, bounds: VelocityBounds
+                               ) -> FloatArray | None:
+        """Exact solution of the box QP via ``H = RᵀR``: ``min ½‖R x + R⁻ᵀ g‖²`` by BVLS."""
+        try:
+            R = np.linalg.cholesky(0.5 * (H + H.T)).T
+            b = -np.linalg.solve(R.T, g)
+            lb, ub = bounds.lb, bounds.ub
+            fixed = lb >= ub  # BVLS wants lb < ub: pin those variables
+            if np.all(fixed):
+                return bounds.clip(lb)
+            x = lb.copy()
+            free = ~fixed
+            res = lsq_linear(R[:, free], b - R[:, fixed] @ lb[fixed], bounds=(lb[free], ub[free]),
+                             method="bvls", tol=1e-12)
+            x[free] = res.x
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        return bounds.clip(x) if np.all(np.isfinite(x)) else None
 
     def solve(self, H: ArrayLike, g: ArrayLike, bounds: VelocityBounds) -> QPResult:
         """Solve ``min ½xᵀHx + gᵀx, lb <= x <= ub``; never returns NaN or an out-of-bound x."""
@@ -151,7 +172,14 @@ class QPSolver:
             self._osqp = None  # rebuild the workspace next tick
             return QPResult(fallback, QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
         if x is None or x.shape != lb.shape or not np.all(np.isfinite(x)):
-            return QPResult(fallback, QPStatus.FAILED, detail)
+            # An iterative backend may stall on an ill-conditioned H; when no bound is active
+            # the exact answer is one linear solve away.
+            # An iterative backend may stall on an ill-conditioned H: solve the same box QP
+            # exactly as a bounded least-squares problem before giving up.
+            x_exact = self._bounded_least_squares(H, g, bounds)
+            if x_exact is None:
+                return QPResult(fallback, QPStatus.FAILED, detail)
+            return QPResult(x_exact, QPStatus.SOLVED, f"{detail}; exact BVLS fallback")
         if np.any(x < lb - self._tol) or np.any(x > ub + self._tol):
             return QPResult(fallback, QPStatus.FAILED, f"{detail}: solution out of bounds")
         return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)

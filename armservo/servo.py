@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from armservo._validate import as_points, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
-from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, make_law
+from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, TrajectoryLaw, make_law
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPSolver, QPStatus, task_cost
 
@@ -42,6 +42,8 @@ class ServoStatus(str, enum.Enum):
     STILL_TARGET = "still_target"
     #: The law had no task (see ``law_status``): decelerating to rest.
     HOLD = "hold"
+    #: Stop-and-go: holding still while collecting a window of samples.
+    OBSERVING = "observing"
     #: The QP failed: decelerating to rest.
     QP_FAILED = "qp_failed"
     #: Timestamp not finite or not after the previous one: frame ignored, decelerating.
@@ -92,8 +94,13 @@ class VisualServo:
         desired_pixels: (k, 2) desired marker positions [px], finite.
         depth: depth estimate Ẑ [m] used in the interaction matrices (the standoff of the
             desired view); the controller never reads true depth.
-        law: error law name (see :data:`armservo.laws.LAWS`) or an :class:`ErrorLaw`.
+        law: error law name (see :data:`armservo.laws.LAWS`: ``classic``, ``paper``,
+            ``on_ellipse``, ``phase``) or an :class:`ErrorLaw`.
         dt: camera frame period [s]; the command is held for dt.
+        mode: ``"continuous"`` (fit every frame on the ego-motion compensated window) or
+            ``"stop_and_go"`` (the paper's Algorithm 1: come to rest, observe at least
+            ``observe_frames`` frames until the traces can be trusted, fit, move for
+            ``move_frames`` frames on that fit, repeat).
         solver: ``"osqp"`` or any installed qpsolvers backend name.
         gain: λ [1/s], the exponential decay rate asked of the error.
         damping: μ, Levenberg-Marquardt damping of the QP [-].
@@ -115,10 +122,13 @@ class VisualServo:
         camera: Camera,
         desired_pixels: ArrayLike,
         depth: float = 0.4,
-        law: str | ErrorLaw = "classic",
+        law: str | ErrorLaw = "phase",
         dt: float = 1.0 / 30.0,
         solver: str = "osqp",
         *,
+        mode: str = "continuous",
+        observe_frames: int = 30,
+        move_frames: int = 15,
         gain: float = 1.5,
         damping: float = 1e-6,
         posture_weight: float = 1.0,
@@ -147,7 +157,19 @@ class VisualServo:
         self.posture_gain = float(posture_gain)
         if min(self.damping, self.posture_weight, self.posture_gain) < 0:
             raise ValueError("damping, posture_weight and posture_gain must be >= 0")
+        if mode not in ("continuous", "stop_and_go"):
+            raise ValueError(f"mode must be 'continuous' or 'stop_and_go', got {mode!r}")
+        if int(observe_frames) < 1 or int(move_frames) < 1:
+            raise ValueError("observe_frames and move_frames must be >= 1")
+        self.mode = mode
+        self.observe_frames = int(observe_frames)
+        self.move_frames = int(move_frames)
+        if mode == "stop_and_go" and isinstance(law, str) and isinstance(LAWS.get(law), type) \
+                and issubclass(LAWS[law], TrajectoryLaw):  # type: ignore[arg-type]
+            # The camera is still while observing: nothing to compensate.
+            law_options.setdefault("compensate", False)
         self.law = make_law(law, **law_options)
+        self.law.setup(self.k, 1.0 / self.dt)
         self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,
                                   position_margin=position_margin, velocity_scale=velocity_scale)
         self.qp = QPSolver(arm.nv, solver)
@@ -158,6 +180,10 @@ class VisualServo:
         self._qdot_prev = np.zeros(self.arm.nv)
         self._t_prev = -math.inf
         self._q_prev: FloatArray | None = None
+        self._phase = "observe"  # stop-and-go state: "observe" or "move"
+        self._collected = -1  # frames collected at rest in this observe phase; -1: not at rest yet
+        self._moved = 0
+        self._move_task: LawOutput | None = None
         self.law.reset()
 
     @property
@@ -234,9 +260,15 @@ class VisualServo:
         self._q_prev = q_arr.copy()
 
         pose, Jc = self.arm.camera_kinematics(q_arr)
-        law = self.law.compute(LawInput(t, self.camera.to_normalized(px), self.desired,
-                                        self.depth, pose, q_arr))
+        inp = LawInput(t, self.camera.to_normalized(px), self.desired, self.depth, pose, q_arr)
         bounds = self.limits.bounds(q_arr, self._qdot_prev, self.dt)
+        if self.mode == "stop_and_go":
+            law = self._stop_and_go_task(inp)
+            if law is None:
+                return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.OBSERVING,
+                                    self._move_task, n_visible, Jc=Jc)
+        else:
+            law = self.law.compute(inp)
         if not law.active:
             return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.HOLD, law,
                                 n_visible, Jc=Jc)
@@ -249,6 +281,32 @@ class VisualServo:
                                 res.detail, Jc=Jc)
         status = ServoStatus.STILL_TARGET if law.status is LawStatus.STILL_TARGET else ServoStatus.OK
         return self._finish(t, q_arr, res.qdot, status, law, n_visible, res.detail, Jc=Jc)
+
+    def _stop_and_go_task(self, inp: LawInput) -> LawOutput | None:
+        """The paper's Algorithm 1: the task to move on, or None while observing at rest."""
+        if self._phase == "move":
+            self._moved += 1
+            if self._moved <= self.move_frames and self._move_task is not None:
+                return self._move_task
+            self._phase, self._collected = "observe", -1
+        at_rest = bool(np.all(self._qdot_prev == 0.0))
+        if not at_rest:
+            return None  # still decelerating: samples would not form an ellipse
+        if self._collected < 0:
+            self.law.clear_samples()
+            self._collected = 0
+        self._collected += 1
+        if self._collected < self.observe_frames:
+            self.law.observe(inp)
+            return None
+        task = self.law.compute(inp)
+        if not task.active:
+            if task.status is LawStatus.WAITING_FOR_TRACES:
+                self._move_task = task
+                return None  # keep observing until the arc suffices
+            return task
+        self._phase, self._moved, self._move_task = "move", 1, task
+        return task
 
     def _nullspace(self, J: FloatArray) -> FloatArray:
         """Orthonormal basis (r, n) of the null space of the task Jacobian."""

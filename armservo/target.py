@@ -118,3 +118,58 @@ def square_markers(side: float = 0.1) -> FloatArray:
     """The paper's target: the 4 corners of a square of edge ``side`` [m] in the z = 0 plane."""
     h = 0.5 * side
     return np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
+
+
+#: Marker layouts on the satellite's front face, as (u, v) in units of the face half-width.
+LAYOUTS: dict[str, tuple[tuple[float, float], ...]] = {
+    # The paper's 4 corners of a square.
+    "square": ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)),
+    # An asymmetric 5-point pattern (no rotational symmetry: every marker is unique).
+    "asymmetric": ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5), (0.2, -0.1)),
+    # 8 points: corners and edge midpoints.
+    "square8": ((-0.5, -0.5), (0.0, -0.5), (0.5, -0.5), (0.5, 0.0),
+                (0.5, 0.5), (0.0, 0.5), (-0.5, 0.5), (-0.5, 0.0)),
+}
+
+
+def satellite_mockup(
+    layout: str = "square",
+    *,
+    bus_size: tuple[float, float, float] = (0.2, 0.2, 0.2),
+    marker_span: float = 0.1,
+    panel_size: tuple[float, float, float] = (0.35, 0.15, 0.01),
+) -> RigidTarget:
+    """A satellite mock-up: a bus box with two solar panels, markers on its front face.
+
+    Body frame: origin at the bus centre (the spin axis passes through it), +z out of the
+    marked front face, panels along ±x. Markers lie on the front face (z = bus_z/2) in the given
+    layout scaled to ``marker_span`` [m] (edge of the square), normals +z.
+
+    Args:
+        layout: a key of :data:`LAYOUTS`.
+        bus_size: bus edges [m].
+        marker_span: size of the marker pattern [m].
+        panel_size: each panel's (length, width, thickness) [m].
+
+    Raises:
+        ValueError: unknown layout (the message lists them).
+    """
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown marker layout {layout!r}; layouts: {', '.join(sorted(LAYOUTS))}")
+    bx, by, bz = bus_size
+    uv = np.array(LAYOUTS[layout]) * marker_span
+    markers = np.column_stack([uv, np.full(len(uv), 0.5 * bz)])
+    normals = np.tile([0.0, 0.0, 1.0], (len(uv), 1))
+    px, py, pz = panel_size
+    boxes = (
+        Box((bx, by, bz), pin.SE3.Identity(), (0.78, 0.66, 0.30)),  # gold foil
+        Box((px, py, pz), pin.SE3(np.eye(3), np.array([0.5 * bx + 0.5 * px + 0.02, 0, 0])),
+            (0.10, 0.16, 0.45)),
+        Box((px, py, pz), pin.SE3(np.eye(3), np.array([-0.5 * bx - 0.5 * px - 0.02, 0, 0])),
+            (0.10, 0.16, 0.45)),
+        Box((0.04, 0.01, 0.01), pin.SE3(np.eye(3), np.array([0.5 * bx + 0.01, 0, 0])),
+            (0.5, 0.5, 0.5)),  # panel boom
+        Box((0.04, 0.01, 0.01), pin.SE3(np.eye(3), np.array([-0.5 * bx - 0.01, 0, 0])),
+            (0.5, 0.5, 0.5)),
+    )
+    return RigidTarget(markers, normals, boxes=boxes, name=f"satellite-{layout}")

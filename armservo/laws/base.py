@@ -1,15 +1,10 @@
-"""Error laws: each turns the observations into a task error ``e`` and its interaction matrix ``L``
-(``ė = L v_c``), in the manner of ViSP's ``vpServo`` (explicit choice of feature and matrix).
-
-Laws share one interface (:class:`ErrorLaw`) and are picked by name with :func:`make_law`.
-All quantities are in normalised image coordinates (DESIGN §1).
-"""
+"""The error-law interface: observations in, task error ``e`` and interaction matrix ``L`` out
+(``ė = L v_c``), in normalised image coordinates (DESIGN §1)."""
 
 from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -17,7 +12,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from armservo.interaction import point_interaction
 
 FloatArray = NDArray[np.float64]
 
@@ -89,65 +83,26 @@ def inactive(status: LawStatus, k: int, **info: Any) -> LawOutput:
 
 
 class ErrorLaw(ABC):
-    """Interface of an error law."""
+    """Interface of an error law.
+
+    The servo calls :meth:`setup` once, then per frame either :meth:`compute` (record the frame
+    and produce a task) or, while holding still to collect samples (stop-and-go), :meth:`observe`.
+    """
 
     name: ClassVar[str]
 
+    def setup(self, k: int, fps: float) -> None:  # noqa: B027 - optional hook
+        """Called once by the servo with the number of markers and the frame rate [Hz]."""
+
+    def observe(self, inp: LawInput) -> None:  # noqa: B027 - stateless laws keep nothing
+        """Record a frame without producing a task."""
+
     @abstractmethod
     def compute(self, inp: LawInput) -> LawOutput:
-        """Error and interaction matrix from the observations of one tick."""
+        """Record the frame, then error and interaction matrix from the observations."""
 
     def reset(self) -> None:  # noqa: B027 - stateless laws need no reset
         """Forget any state (traces, warm starts)."""
 
-
-class ClassicLaw(ErrorLaw):
-    """Classic point IBVS: ``e = s(t) - s*`` over the visible markers.
-
-    Args:
-        min_markers: fewer visible markers than this -> no task (3 points fix 6 DoF).
-        interaction: ``"current"`` (L at s(t), Ẑ), ``"desired"`` (L at s*, Ẑ) or ``"mean"``
-            (the average of both, Malis' choice).
-    """
-
-    name = "classic"
-
-    def __init__(self, min_markers: int = 3, interaction: str = "current") -> None:
-        if interaction not in ("current", "desired", "mean"):
-            raise ValueError(f"interaction must be 'current', 'desired' or 'mean', got {interaction!r}")
-        if int(min_markers) < 1:
-            raise ValueError("min_markers must be >= 1")
-        self.min_markers = int(min_markers)
-        self.interaction = interaction
-
-    def compute(self, inp: LawInput) -> LawOutput:
-        seen = np.all(np.isfinite(inp.xy), axis=1)
-        k = inp.xy.shape[0]
-        if int(seen.sum()) < self.min_markers:
-            return inactive(LawStatus.TOO_FEW_MARKERS, k, visible=int(seen.sum()))
-        s, s_star = inp.xy[seen], inp.desired[seen]
-        if self.interaction == "current":
-            L = point_interaction(s, inp.depth)
-        elif self.interaction == "desired":
-            L = point_interaction(s_star, inp.depth)
-        else:
-            L = 0.5 * (point_interaction(s, inp.depth) + point_interaction(s_star, inp.depth))
-        residual = inp.xy - inp.desired
-        return LawOutput(LawStatus.OK, (s - s_star).ravel(), L, inp.xy.copy(), residual,
-                         {"visible": int(seen.sum())})
-
-
-LAWS: dict[str, Callable[..., ErrorLaw]] = {"classic": ClassicLaw}
-
-
-def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
-    """Law by name (or pass an :class:`ErrorLaw` through).
-
-    Raises:
-        ValueError: unknown name (the message lists the known ones).
-    """
-    if isinstance(name, ErrorLaw):
-        return name
-    if name not in LAWS:
-        raise ValueError(f"unknown law {name!r}; known laws: {', '.join(sorted(LAWS))}")
-    return LAWS[name](**options)
+    def clear_samples(self) -> None:  # noqa: B027 - stateless laws keep no samples
+        """Forget stored samples but keep warm starts (stop-and-go, after the arm moved)."""

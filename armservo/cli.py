@@ -1,0 +1,124 @@
+"""Command-line interface: ``armservo <command>``.
+
+Commands print one clear line and exit with status 2 on bad options.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from armservo.laws import LAWS
+from armservo.robots import available_robots, load_robot_config
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
+        "oblique": (1.0 / math.sqrt(3), 1.0 / math.sqrt(3), 1.0 / math.sqrt(3))}
+
+
+class UsageError(Exception):
+    """A bad option value: reported on one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option on one line (no usage dump), exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    for name in available_robots():
+        cfg = load_robot_config(name)
+        print(f"{name:8s} {cfg.description}")
+    return 0
+
+
+def _nonneg(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return v
+
+
+def _positive(text: str) -> float:
+    v = float(text)
+    if not math.isfinite(v) or v <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from armservo.metrics import evaluate
+    from armservo.scenario import make_scenario
+    from armservo.simulation import simulate
+
+    if args.robot not in available_robots():
+        raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
+    scenario = make_scenario(args.robot, rate=args.rate, axis_camera=AXES[args.axis],
+                             standoff=args.standoff, seed=args.seed)
+    servo = scenario.servo(law=args.law)
+    world = scenario.world(noise_px=args.noise, seed=args.seed)
+    d, a = scenario.start_offset
+    print(f"{args.robot}: law {args.law}, target rate {args.rate} rad/s about {args.axis}, "
+          f"start {d * 100:.1f} cm / {a:.1f} deg from the desired pose")
+    every = max(1, round(1.0 / servo.dt))
+
+    def progress(i: int, out: object, q: np.ndarray) -> None:
+        if i % every == 0:
+            o = out  # ServoOutput
+            print(f"  t={o.t:6.2f} s  image error {o.image_error_px:8.2f} px  "  # type: ignore[attr-defined]
+                  f"status {o.status.value}", flush=True)  # type: ignore[attr-defined]
+
+    log = simulate(servo, world, scenario.q_start, args.duration,
+                   callback=None if args.quiet else progress)
+    metrics = evaluate(log, scenario.arm, scenario.desired_pose, scenario.target)
+    print(metrics.summary())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for tests and docs)."""
+    parser = _Parser(
+        prog="armservo",
+        description="Image-based visual servoing of an eye-in-hand arm toward a tumbling object.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    p = sub.add_parser("robots", help="list the configured robots")
+    p.set_defaults(func=_cmd_robots)
+
+    p = sub.add_parser("run", help="run one closed-loop simulation headless and print its metrics")
+    p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
+    p.add_argument("--law", default="classic", choices=sorted(LAWS), help="error law")
+    p.add_argument("--rate", type=_nonneg, default=0.0, help="target spin rate [rad/s]")
+    p.add_argument("--axis", default="z", choices=sorted(AXES),
+                   help="spin axis in the desired camera frame")
+    p.add_argument("--noise", type=_nonneg, default=0.0, help="pixel noise std [px]")
+    p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
+    p.add_argument("--duration", type=_positive, default=10.0, help="simulated time [s]")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+    p.set_defaults(func=_cmd_run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``armservo`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except UsageError as exc:
+        print(f"armservo: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("armservo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1211 @@
+"""Feature traces of a tumbling target: ellipse fits and trajectory models (DESIGN §3).
+
+A marker on a body spinning at a constant rate ω about a fixed axis moves on a 3D circle; seen by a
+still camera its image moves on an ellipse. This module fits, for a window of observations,
+
+1. a plain conic (:func:`fit_conic`, Halir–Flusser direct least squares, paper eq. 7-9),
+2. the *harmonic* (affine) model ``x(φ) = c + A [cos φ, sin φ]ᵀ`` (exact under weak perspective),
+3. the *projective* model ``x̃(φ) ≃ H [cos φ, sin φ, 1]ᵀ`` (exact for a still pinhole camera),
+
+with the phase ``φ = ω (t - t_ref)``, and estimates the one spin rate ω shared by all markers of the
+rigid body (:func:`estimate_omega`).
+
+Conventions: image coordinates are *normalised* (``x = X/Z, y = Y/Z``), never pixels; times in
+seconds, rates in rad/s, phases in rad. A window of n frames for k markers is ``t`` (n,) and ``xy``
+(k, n, 2) with NaN rows where a marker was not seen (any non-finite row, or one beyond ±1e6,
+counts as missing). Everything is vectorised over markers, samples and, in the ω search, over the
+ω grid. Nothing here raises on bad *data* (too few samples, collinear samples, …): it reports a
+:class:`FitStatus` and returns finite numbers. Only malformed *arguments* (wrong shapes,
+non-finite ω, …) raise ``ValueError``.
+
+Sample thresholds: the conic needs ≥ 5 samples, the harmonic model ≥ 4 and the projective model ≥ 5,
+i.e. at least two redundant scalar equations beyond the model's degrees of freedom (harmonic: 6,
+projective: 8), so that the residual says something about the fit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "MIN_SAMPLES",
+    "ConicFit",
+    "Ellipse",
+    "FitStatus",
+    "OmegaEstimate",
+    "TrajectoryFit",
+    "estimate_omega",
+    "fit_conic",
+    "fit_conics",
+    "fit_trajectories",
+    "static_fit",
+]
+
+FloatArray = NDArray[np.float64]
+Model = Literal["harmonic", "projective"]
+AnyModel = Literal["harmonic", "projective", "static"]
+
+TWO_PI = 2.0 * math.pi
+
+#: Minimum number of valid samples per marker for each fit.
+MIN_SAMPLES: dict[str, int] = {"conic": 5, "harmonic": 4, "projective": 5, "static": 1}
+
+# Numerical tolerances (relative, dimensionless).
+_RIDGE = 1e-12  # Tikhonov weight (× trace) on tiny normal matrices: never singular, bias ~1e-12
+_RANK_TOL = 1e-10  # eigenvalue ratio below which a normal matrix has lost rank
+_COLLINEAR_TOL = 1e-10  # minor/major variance ratio of samples below which they are collinear
+_FLAT_TOL = 1e-7  # b/a below which an ellipse is a segment (same order as Ellipse.from_conic's)
+_DEPTH_RATIO = 1e-3  # projective model: min/max homogeneous depth w over the orbit must exceed this
+_ALIAS_FRACTION = 0.03  # ω within 3 % of omega_max is reported ALIASED
+_MAX_COORD = 1e6  # |normalised coordinate| beyond this counts as missing (see _check_xy)
+_MAX_GRID = 8193  # cap on the ω grid (very long windows)
+_BAND_SAMPLES = 128  # frames per band of the banded search (windows longer than twice this)
+_WARM_HYSTERESIS = 0.05  # keep the warm basin unless another one is > 5 % lower in mean square
+
+# Indices of the six phase monomials m = [1, c, s, c², cs, s²] (c = cos φ, s = sin φ) that make up
+# b bᵀ for the harmonic basis b = [1, c, s] and u uᵀ for the projective basis u = [c, s, 1].
+_IDX_HARM = np.array([[0, 1, 2], [1, 3, 4], [2, 4, 5]])
+_IDX_PROJ = np.array([[3, 4, 1], [4, 5, 2], [1, 2, 0]])
+
+
+class FitStatus(str, Enum):
+    """Outcome of a fit. Only ``OK`` (and ``STILL`` for a trajectory marker) is trustworthy."""
+
+    OK = "ok"
+    TOO_FEW_SAMPLES = "too_few_samples"
+    SHORT_ARC = "short_arc"
+    DEGENERATE = "degenerate"
+    STILL = "still"
+    ALIASED = "aliased"
+
+
+_STATUS_CODES: tuple[FitStatus, ...] = tuple(FitStatus)
+
+
+# --------------------------------------------------------------------------------------------------
+# Ellipse
+# --------------------------------------------------------------------------------------------------
+
+
+def _wrap_half_pi(angle: float) -> float:
+    """Angle modulo π, in (-π/2, π/2] (an ellipse axis has no direction)."""
+    w = math.remainder(angle, math.pi)  # [-π/2, π/2]
+    return math.pi / 2 if w <= -math.pi / 2 else w
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """Ellipse ``x(θ) = x0 + R(α) [a cos θ, b sin θ]ᵀ`` in normalised image coordinates.
+
+    ``a >= b > 0`` are the semi-axes [normalised], ``alpha`` [rad] the orientation of the major axis
+    w.r.t. the image x axis, wrapped into (-π/2, π/2] on construction.
+    """
+
+    x0: float
+    y0: float
+    a: float
+    b: float
+    alpha: float
+
+    def __post_init__(self) -> None:
+        vals = [float(v) for v in (self.x0, self.y0, self.a, self.b, self.alpha)]
+        if not all(math.isfinite(v) for v in vals):
+            raise ValueError(f"non-finite ellipse parameters {vals}")
+        if not vals[2] >= vals[3] > 0.0:
+            raise ValueError(f"ellipse needs a >= b > 0, got a={vals[2]}, b={vals[3]}")
+        vals[4] = _wrap_half_pi(vals[4])
+        for name, v in zip(("x0", "y0", "a", "b", "alpha"), vals, strict=True):
+            object.__setattr__(self, name, v)
+
+    @property
+    def center(self) -> FloatArray:
+        """Centre ``(x0, y0)`` (2,)."""
+        return np.array([self.x0, self.y0])
+
+    def point(self, theta: ArrayLike) -> FloatArray:
+        """Point(s) at parametric angle(s) θ [rad]: shape ``θ.shape + (2,)``."""
+        th = np.asarray(theta, dtype=float)
+        c, s = math.cos(self.alpha), math.sin(self.alpha)
+        u, w = self.a * np.cos(th), self.b * np.sin(th)
+        return np.stack([self.x0 + c * u - s * w, self.y0 + s * u + c * w], axis=-1)
+
+    def major_end(self) -> FloatArray:
+        """``x1 = x0 + a (cos α, sin α)``, end of the major semi-axis (2,)."""
+        return self.point(0.0)
+
+    def minor_end(self) -> FloatArray:
+        """``x2 = x0 + b (-sin α, cos α)``, end of the minor semi-axis (2,)."""
+        return self.point(math.pi / 2)
+
+    def conic(self) -> FloatArray:
+        """Symmetric 3x3 ``C`` with ``x̃ᵀ C x̃ = 0`` on the ellipse, ``x̃ = (x, y, 1)``.
+
+        With ``M = R diag(1/a², 1/b²) Rᵀ``: ``C = [[M, -M x0], [-x0ᵀM, x0ᵀ M x0 - 1]]`` (negative
+        inside, positive outside).
+        """
+        c, s = math.cos(self.alpha), math.sin(self.alpha)
+        R = np.array([[c, -s], [s, c]])
+        M = R @ np.diag([1.0 / self.a**2, 1.0 / self.b**2]) @ R.T
+        x0 = self.center
+        C = np.empty((3, 3))
+        C[:2, :2] = M
+        C[:2, 2] = C[2, :2] = -M @ x0
+        C[2, 2] = x0 @ M @ x0 - 1.0
+        return C
+
+    @classmethod
+    def from_conic(cls, conic: ArrayLike) -> Ellipse:
+        """Ellipse of a 3x3 conic matrix (any scale or sign); ``ValueError`` if no real ellipse.
+
+        Writing ``C = [[M, d], [dᵀ, f]]``: centre ``x0 = -M⁻¹ d``; value at the centre
+        ``k = f + dᵀ x0``; the ellipse is ``(x-x0)ᵀ (M/-k) (x-x0) = 1`` which needs ``M`` definite
+        and ``-k`` of the sign of ``M``. Semi-axes are ``1/√λ`` of ``M/-k``; the major axis is the
+        eigenvector of the smaller eigenvalue.
+        """
+        C = np.asarray(conic, dtype=float)
+        if C.shape != (3, 3) or not np.all(np.isfinite(C)):
+            raise ValueError("conic must be a finite 3x3 matrix")
+        scale = np.max(np.abs(C))
+        if scale == 0.0:
+            raise ValueError("zero conic")
+        C = 0.5 * (C + C.T) / scale
+        M, d, f = C[:2, :2], C[:2, 2], C[2, 2]
+        detM = M[0, 0] * M[1, 1] - M[0, 1] ** 2
+        if not detM > 1e-14 * max(np.sum(M * M), 1e-300):  # parabola/hyperbola or rank-deficient
+            raise ValueError("conic is not an ellipse (det M <= 0)")
+        if M[0, 0] + M[1, 1] < 0.0:
+            M, d, f = -M, -d, -f
+        x0 = -np.linalg.solve(M, d)
+        k = f + d @ x0
+        if not -k > 1e-14 * (abs(f) + abs(d @ x0) + 1e-300):
+            raise ValueError("conic is imaginary or a single point")
+        lam, vec = np.linalg.eigh(M / -k)
+        if not (lam[0] > 0.0 and np.all(np.isfinite(lam))):
+            raise ValueError("conic is not an ellipse")
+        a, b = 1.0 / math.sqrt(lam[0]), 1.0 / math.sqrt(lam[1])
+        alpha = math.atan2(vec[1, 0], vec[0, 0])
+        return cls(float(x0[0]), float(x0[1]), a, max(min(b, a), 1e-300), alpha)
+
+
+# --------------------------------------------------------------------------------------------------
+# Shared helpers
+# --------------------------------------------------------------------------------------------------
+
+
+def _check_xy(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """(k, n, 2) float array with missing rows zeroed, and the (k, n) mask of valid rows.
+
+    A row is missing if a coordinate is non-finite or beyond ±1e6 (a point ~90° off the optical
+    axis: no camera sees it; the bound keeps every square and moment far from overflow).
+    """
+    arr = np.asarray(xy, dtype=float)
+    if arr.ndim != 3 or arr.shape[2] != 2:
+        raise ValueError(f"xy must have shape (k, n, 2), got {arr.shape}")
+    with np.errstate(invalid="ignore"):
+        mask = (np.abs(arr) <= _MAX_COORD).all(axis=2)  # also False for NaN / inf
+    return np.where(mask[..., None], arr, 0.0), mask
+
+
+def _check_window(t: ArrayLike, xy: ArrayLike) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Validated ``t`` (n,), ``xy`` (k, n, 2) (missing rows zeroed) and the (k, n) valid mask."""
+    tt = np.asarray(t, dtype=float)
+    if tt.ndim != 1:
+        raise ValueError(f"t must have shape (n,), got {tt.shape}")
+    arr, mask = _check_xy(xy)
+    if arr.shape[1] != tt.shape[0]:
+        raise ValueError(f"xy has {arr.shape[1]} samples per marker but t has {tt.shape[0]}")
+    t_ok = np.isfinite(tt)
+    mask &= t_ok[None, :]
+    return np.where(t_ok, tt, 0.0), np.where(mask[..., None], arr, 0.0), mask
+
+
+def _masked_mean(xy: FloatArray, mask: NDArray[np.bool_]) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Per-marker mean of the valid rows (0 if none) (k, 2), and the counts (k,)."""
+    n = mask.sum(axis=1)
+    mean = xy.sum(axis=1) / np.maximum(n, 1)[:, None]
+    return np.where(np.isfinite(mean), mean, 0.0), n
+
+
+def _spread(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray) -> FloatArray:
+    """RMS extent of each marker's samples along their principal axis [normalised] (k,).
+
+    ``sqrt(λ_max(cov))``: noise of σ per axis gives ≈ σ, a circle of radius r gives r/√2.
+    """
+    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
+    n = np.maximum(mask.sum(axis=1), 1)
+    sxx, syy, sxy = (np.sum(d[..., i] * d[..., j], axis=1) / n for i, j in ((0, 0), (1, 1), (0, 1)))
+    lam = 0.5 * (sxx + syy) + np.sqrt(0.25 * (sxx - syy) ** 2 + sxy**2)
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
+def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
+    """Phase span covered by each marker [rad] (k,): 2π minus the largest gap between sorted phases.
+
+    ``phase`` (k, n) or (n,) broadcast to the mask. 0 for fewer than 2 samples.
+    """
+    k, n = mask.shape
+    if n == 0:
+        return np.zeros(k)
+    # 3·2π sentinel sorts missing samples to the end and keeps the differences finite
+    p = np.where(mask, np.mod(np.broadcast_to(phase, mask.shape), TWO_PI), 3 * TWO_PI)
+    p = np.sort(p, axis=1)
+    cnt = mask.sum(axis=1)
+    gaps = np.where(np.arange(n - 1)[None, :] < (cnt - 1)[:, None], np.diff(p, axis=1), 0.0)
+    last = np.take_along_axis(p, np.maximum(cnt - 1, 0)[:, None], axis=1)[:, 0]
+    wrap = p[:, 0] + TWO_PI - last
+    cov = TWO_PI - np.maximum(np.max(gaps, axis=1, initial=0.0), wrap)
+    return np.where(cnt >= 2, np.clip(cov, 0.0, TWO_PI), 0.0)
+
+
+def _monomials(phase: FloatArray) -> FloatArray:
+    """Phase monomials ``[1, c, s, c², cs, s²]`` on a new last axis."""
+    c, s = np.cos(phase), np.sin(phase)
+    return np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=-1)
+
+
+def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
+    """``_monomials(ω_g t_n)`` (g, n, 6); on a uniform ω grid by complex recurrence.
+
+    ``e^{iω_g t} = e^{iω_0 t} (e^{iΔω t})^g`` by a cumulative product: one transcendental pair per
+    sample instead of one per (ω, sample), error ~g·1e-16.
+    """
+    g = omegas.size
+    d = float(omegas[1] - omegas[0]) if g > 1 else 0.0
+    uniform = g >= 8 and bool(
+        np.all(np.abs(np.diff(omegas) - d) <= 1e-12 * max(float(np.max(np.abs(omegas))), 1e-300))
+    )
+    if not uniform:
+        return _monomials(omegas[:, None] * t[None, :])
+    z = np.empty((g, t.size), dtype=complex)
+    z[0] = np.exp(1j * omegas[0] * t)
+    z[1:] = np.exp(1j * d * t)
+    z = np.cumprod(z, axis=0)
+    c, s = z.real, z.imag
+    return np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=-1)
+
+
+def _moments(mono: FloatArray, F: FloatArray) -> FloatArray:
+    """``Σ_n F[k,n,f] mono[g,n,m]`` -> (g, k, f, 6), one GEMM for all ω, markers and weights."""
+    return np.tensordot(mono, F, axes=([1], [1])).transpose(0, 2, 3, 1)
+
+
+def _ridge(A: FloatArray) -> FloatArray:
+    """``A + ρ I``, ρ = 1e-12·trace(A) (+tiny): batched solves never meet an exactly singular A."""
+    tr = np.trace(A, axis1=-2, axis2=-1)
+    return A + (_RIDGE * tr + 1e-300)[..., None, None] * np.eye(A.shape[-1])
+
+
+def _hartley(
+    xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Hartley-normalised samples (centroid 0, mean distance √2; missing rows 0), scales σ (k,).
+
+    ``x̂ = σ (x - mean)``. A marker whose samples all coincide gets σ = 1 (its x̂ are all 0).
+    """
+    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
+    mean_dist = np.sum(np.hypot(d[..., 0], d[..., 1]), axis=1) / np.maximum(mask.sum(axis=1), 1)
+    sigma = np.where(mean_dist > 1e-300, math.sqrt(2.0) / np.maximum(mean_dist, 1e-300), 1.0)
+    return d * sigma[:, None, None], sigma
+
+
+# --------------------------------------------------------------------------------------------------
+# Conic fit (Halir–Flusser)
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ConicFit:
+    """Result of :func:`fit_conic`.
+
+    ``residual`` is the RMS Sampson distance of the samples to the conic [normalised], a first-order
+    approximation of the geometric distance (``|x̃ᵀCx̃| / (2 ‖(C x̃)_{1:2}‖)``); 0 without a fit.
+    ``coverage`` [rad] is the span of the samples' parametric angles on the fitted ellipse
+    (2π minus the largest gap), 0 without a fit.
+    """
+
+    status: FitStatus
+    ellipse: Ellipse | None
+    residual: float
+    coverage: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status is FitStatus.OK
+
+
+def _eigvecs(A: FloatArray) -> FloatArray:
+    """Real parts of the eigenvectors (columns) of a batch of 3x3 matrices, never raising.
+
+    A batch LAPACK failure (non-convergence on pathological input) is retried marker by marker;
+    a marker that still fails gets the identity, which the ellipse test then rejects.
+    """
+    try:
+        return np.real(np.linalg.eig(A)[1])
+    except np.linalg.LinAlgError:
+        out = np.empty_like(A)
+        for i in range(A.shape[0]):
+            try:
+                out[i] = np.real(np.linalg.eig(A[i])[1])
+            except np.linalg.LinAlgError:
+                out[i] = np.eye(3)
+        return out
+
+
+def fit_conics(xy: ArrayLike, min_coverage: float = 0.0) -> list[ConicFit]:
+    """Batched :func:`fit_conic`: ``xy`` (k, n, 2) -> k results (the linear algebra is batched).
+
+    Halir & Flusser (1998), numerically stable form of Fitzgibbon's direct ellipse fit, on centred
+    and scaled samples: with ``D1 = [x², xy, y²]``, ``D2 = [x, y, 1]``, ``S1 = D1ᵀD1``,
+    ``S2 = D1ᵀD2``, ``S3 = D2ᵀD2``, the linear part is eliminated, ``a2 = T a1`` with
+    ``T = -S3⁻¹S2ᵀ``, and the quadratic part solves ``C1⁻¹ M a1 = λ a1``, ``M = S1 + S2 T`` (formed
+    as ``EᵀE``, ``E = D1 + D2 T``, to avoid cancellation), where
+    ``C1 = [[0,0,2],[0,-1,0],[2,0,0]]`` encodes the ellipse constraint ``4ac - b² = 1``; ``a1`` is
+    the eigenvector with ``4 a1₀ a1₂ - a1₁² > 0`` (exactly one exists for a non-degenerate scatter).
+    The conic is then mapped back to the original coordinates.
+    ``min_coverage`` [rad]: an ellipse whose samples span less is returned with status SHORT_ARC.
+    """
+    arr, mask = _check_xy(xy)
+    k = arr.shape[0]
+    if k == 0:
+        return []
+    mean, cnt = _masked_mean(arr, mask)
+    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+    rms = np.sqrt(np.sum(d * d, axis=(1, 2)) / np.maximum(cnt, 1))
+    scale = np.where(rms > 1e-300, rms, 1.0)
+    p = d / scale[:, None, None]  # centred, unit RMS radius: the scatter matrices are O(n)
+    x, y = p[..., 0], p[..., 1]
+    w = mask.astype(float)
+    D1 = np.stack([x * x, x * y, y * y], axis=-1)
+    D2 = np.stack([x, y, w], axis=-1)  # w is 1 on valid rows, so missing rows vanish everywhere
+    S2 = np.einsum("kni,knj->kij", D1, D2)
+    S3 = np.einsum("kni,knj->kij", D2, D2)
+    # Collinear samples (circle seen edge-on): the 2x2 scatter of the centred samples is singular.
+    cov = S3[:, :2, :2]
+    tr = cov[:, 0, 0] + cov[:, 1, 1]
+    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] ** 2
+    collinear = ~(det > _COLLINEAR_TOL * tr * tr)
+    with np.errstate(all="ignore"):
+        T = -np.linalg.solve(_ridge(S3), np.swapaxes(S2, 1, 2))
+        # Schur complement S1 + S2 T = Eᵀ E with E = D1 + D2 T the residual of the linear part:
+        # forming it from E (res) avoids the cancellation of S1 - S2 S3⁻¹ S2ᵀ (~1e-10 -> ~1e-16).
+        res = D1 + np.einsum("kni,kij->knj", D2, T)
+        M = np.einsum("kni,knj->kij", res, res)
+        # Two (near-)null directions: a pencil of conics passes through the samples (e.g. only 4
+        # distinct points) and the fit is not unique.
+        lamM = np.linalg.eigvalsh(np.where(np.isfinite(M), M, 0.0))
+        ambiguous = ~(lamM[:, 1] > _RANK_TOL * np.maximum(lamM[:, 2], 1e-300))
+        Mr = np.stack([M[:, 2] / 2.0, -M[:, 1], M[:, 0] / 2.0], axis=1)  # C1⁻¹ M
+        bad_in = ~np.all(np.isfinite(Mr), axis=(1, 2))
+        Mr = np.where(bad_in[:, None, None], np.eye(3), Mr)
+        vec = _eigvecs(Mr)
+        vec = vec / np.maximum(np.linalg.norm(vec, axis=1, keepdims=True), 1e-300)
+        cond = 4.0 * vec[:, 0, :] * vec[:, 2, :] - vec[:, 1, :] ** 2  # (k, 3) per eigenvector
+        best = np.argmax(cond, axis=1)
+        has_ellipse = np.take_along_axis(cond, best[:, None], axis=1)[:, 0] > 0.0
+        a1 = np.take_along_axis(vec, best[:, None, None], axis=2)[..., 0]  # (k, 3)
+        a2 = np.einsum("kij,kj->ki", T, a1)
+        A, B, Cc = a1[:, 0], a1[:, 1], a1[:, 2]
+        D, E, F = a2[:, 0], a2[:, 1], a2[:, 2]
+        Cn = np.stack(
+            [
+                np.stack([A, B / 2, D / 2], -1),
+                np.stack([B / 2, Cc, E / 2], -1),
+                np.stack([D / 2, E / 2, F], -1),
+            ],
+            axis=1,
+        )
+        # Sampson distance in the scaled frame, times the scale = distance in normalised units.
+        ph = np.concatenate([p, np.ones_like(p[..., :1])], axis=-1)
+        Cx = np.einsum("kij,knj->kni", Cn, ph)
+        alg = np.sum(ph * Cx, axis=-1)
+        grad = 2.0 * np.hypot(Cx[..., 0], Cx[..., 1])
+        samp = np.where(mask, alg / np.maximum(grad, 1e-300), 0.0)
+        resid = scale * np.sqrt(np.sum(samp * samp, axis=1) / np.maximum(cnt, 1))
+        # Back to normalised coordinates: x̂ = N x̃ with N = [[1/s, 0, -mx/s], [0, 1/s, -my/s], 0 0 1]
+        N = np.zeros((k, 3, 3))
+        N[:, 0, 0] = N[:, 1, 1] = 1.0 / scale
+        N[:, :2, 2] = -mean / scale[:, None]
+        N[:, 2, 2] = 1.0
+        Cw = np.swapaxes(N, 1, 2) @ Cn @ N
+    out: list[ConicFit] = []
+    for i in range(k):  # only object construction here; the algebra above is batched
+        if cnt[i] < MIN_SAMPLES["conic"]:
+            out.append(ConicFit(FitStatus.TOO_FEW_SAMPLES, None, 0.0))
+            continue
+        if collinear[i] or ambiguous[i] or bad_in[i] or not has_ellipse[i]:
+            out.append(ConicFit(FitStatus.DEGENERATE, None, 0.0))
+            continue
+        try:
+            ell = Ellipse.from_conic(Cw[i])
+        except ValueError:
+            out.append(ConicFit(FitStatus.DEGENERATE, None, 0.0))
+            continue
+        r = float(resid[i])
+        if not math.isfinite(r):
+            out.append(ConicFit(FitStatus.DEGENERATE, None, 0.0))
+            continue
+        # parametric angle of each sample in the ellipse frame
+        c, s = math.cos(ell.alpha), math.sin(ell.alpha)
+        dx, dy = arr[i, mask[i], 0] - ell.x0, arr[i, mask[i], 1] - ell.y0
+        theta = np.arctan2((-s * dx + c * dy) / ell.b, (c * dx + s * dy) / ell.a)
+        covg = float(_coverage(theta[None, :], np.ones((1, theta.size), dtype=bool))[0])
+        status = FitStatus.SHORT_ARC if covg < min_coverage else FitStatus.OK
+        out.append(ConicFit(status, ell, r, covg))
+    return out
+
+
+def fit_conic(xy: ArrayLike, min_coverage: float = 0.0) -> ConicFit:
+    """Direct least-squares ellipse fit (Halir–Flusser) of samples ``xy`` (n, 2) [normalised].
+
+    NaN rows are ignored. Fewer than 5 valid samples -> TOO_FEW_SAMPLES; collinear samples (a circle
+    seen edge-on), an ambiguous pencil of conics or a best conic that is not a real ellipse ->
+    DEGENERATE. Never raises on data, never returns NaN. See :func:`fit_conics` for the maths.
+    """
+    arr = np.asarray(xy, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"xy must have shape (n, 2), got {arr.shape}")
+    return fit_conics(arr[None], min_coverage)[0]
+
+
+# --------------------------------------------------------------------------------------------------
+# Trajectory models
+# --------------------------------------------------------------------------------------------------
+
+
+def _frozen(a: NDArray[np.generic]) -> NDArray[np.generic]:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class TrajectoryFit:
+    """Per-marker trajectory models at one spin rate (:func:`fit_trajectories`, :func:`static_fit`).
+
+    Phase ``φ = omega (t - t_ref)`` [rad]. ``params``:
+
+    - ``"harmonic"``/``"static"``: P (k, 2, 3), ``x(φ) = P [1, cos φ, sin φ]ᵀ``
+      (static: ``P[:, :, 1:] = 0``),
+    - ``"projective"``: H (k, 3, 3), ``x̃(φ) ≃ H [cos φ, sin φ, 1]ᵀ``, unit Frobenius norm,
+      ``H[2, 2] > 0`` so that the homogeneous depth ``w(φ) = H[2] · [cos φ, sin φ, 1]`` is positive
+      on the whole orbit.
+
+    ``residual`` (k,) RMS reprojection error of the stored params on the samples [normalised];
+    ``n_samples`` (k,); ``coverage`` (k,) phase span covered by the samples [rad];
+    ``status`` k FitStatus; ``valid`` (k,) True for OK and STILL.
+
+    Markers with TOO_FEW_SAMPLES, DEGENERATE or STILL store the *constant* model at their mean point
+    (0 without samples): predictions stay finite, tangents are 0. SHORT_ARC markers keep their
+    (finite, well-posed but untrustworthy) fit.
+    """
+
+    model: AnyModel
+    omega: float
+    t_ref: float
+    params: FloatArray
+    residual: FloatArray
+    n_samples: NDArray[np.int64]
+    coverage: FloatArray
+    status: tuple[FitStatus, ...]
+    valid: NDArray[np.bool_]
+
+    @property
+    def k(self) -> int:
+        """Number of markers."""
+        return int(self.params.shape[0])
+
+    def phase_at(self, t: ArrayLike) -> FloatArray:
+        """Phase ``ω (t - t_ref)`` [rad] at time(s) t [s]."""
+        return self.omega * (np.asarray(t, dtype=float) - self.t_ref)
+
+    def predict(self, phase: ArrayLike) -> FloatArray:
+        """Image positions at phases (m,) [rad] -> (k, m, 2) [normalised]; a scalar is m = 1."""
+        ph = np.atleast_1d(np.asarray(phase, dtype=float))
+        c, s = np.cos(ph), np.sin(ph)
+        if self.model == "projective":
+            p = np.einsum("kij,jm->kmi", self.params, np.stack([c, s, np.ones_like(c)]))
+            return p[..., :2] / p[..., 2:3]
+        return np.einsum("kij,jm->kmi", self.params, np.stack([np.ones_like(c), c, s]))
+
+    def tangent(self, phase: ArrayLike) -> FloatArray:
+        """``dx/dφ`` at phases (m,) -> (k, m, 2) [normalised/rad], analytic.
+
+        Harmonic: ``A [-sin φ, cos φ]ᵀ``. Projective, ``p = H u``, ``p' = H u'``,
+        ``u' = [-sin φ, cos φ, 0]``: ``d(p₁₂/w)/dφ = (p'₁₂ w - p₁₂ w') / w²``.
+        """
+        ph = np.atleast_1d(np.asarray(phase, dtype=float))
+        c, s = np.cos(ph), np.sin(ph)
+        if self.model == "projective":
+            p = np.einsum("kij,jm->kmi", self.params, np.stack([c, s, np.ones_like(c)]))
+            dp = np.einsum("kij,jm->kmi", self.params, np.stack([-s, c, np.zeros_like(c)]))
+            w = p[..., 2:3]
+            return (dp[..., :2] * w - p[..., :2] * dp[..., 2:3]) / (w * w)
+        return np.einsum("kij,jm->kmi", self.params[:, :, 1:], np.stack([-s, c]))
+
+    def ellipses(self, only_valid: bool = True) -> list[Ellipse | None]:
+        """Image ellipse of each marker's orbit; None where there is none or the marker is invalid.
+
+        Harmonic: SVD ``A = U Σ Vᵀ`` gives ``a, b = σ₁, σ₂`` along ``U``. Projective: the image of
+        the unit circle ``uᵀ diag(1,1,-1) u = 0`` under H is ``H⁻ᵀ diag(1,1,-1) H⁻¹``, built from
+        adj(H) ∝ H⁻¹ so that a singular H (circle seen edge-on) gives a degenerate conic (None),
+        not a crash. A harmonic orbit with b/a < 1e-7 (a segment) gives None too.
+        With ``only_valid=False`` SHORT_ARC markers get their (untrustworthy) ellipse too.
+        """
+        out: list[Ellipse | None] = []
+        for i in range(self.k):
+            st = self.status[i]
+            usable = st is FitStatus.OK or (not only_valid and st is FitStatus.SHORT_ARC)
+            if not usable or self.model == "static":
+                out.append(None)
+                continue
+            try:
+                if self.model == "harmonic":
+                    P = self.params[i]
+                    U, sv, _ = np.linalg.svd(P[:, 1:])
+                    if not sv[1] > _FLAT_TOL * sv[0]:  # straight segment: circle seen edge-on
+                        out.append(None)
+                        continue
+                    out.append(
+                        Ellipse(P[0, 0], P[1, 0], sv[0], sv[1], math.atan2(U[1, 0], U[0, 0]))
+                    )
+                else:
+                    adj = _adj3(self.params[i])[0]
+                    out.append(Ellipse.from_conic(adj.T @ np.diag([1.0, 1.0, -1.0]) @ adj))
+            except (ValueError, np.linalg.LinAlgError):
+                out.append(None)
+        return out
+
+
+def _constant_params(model: AnyModel, mean: FloatArray) -> FloatArray:
+    """Parameters of the constant trajectory x(φ) = mean, (k, 2, 3) or (k, 3, 3)."""
+    k = mean.shape[0]
+    if model == "projective":
+        H = np.zeros((k, 3, 3))
+        H[:, :2, 2] = mean
+        H[:, 2, 2] = 1.0
+        return H / np.linalg.norm(H, axis=(1, 2), keepdims=True)
+    P = np.zeros((k, 2, 3))
+    P[:, :, 0] = mean
+    return P
+
+
+def _adj3(A: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Adjugate and determinant of (..., 3, 3) matrices: ``A⁻¹ = adj(A) / det(A)``.
+
+    Closed-form cofactors, fully vectorised: far cheaper than LAPACK (or np.cross) calls on
+    thousands of 3x3 matrices.
+    """
+    a, b, c = A[..., 0, 0], A[..., 0, 1], A[..., 0, 2]
+    d, e, f = A[..., 1, 0], A[..., 1, 1], A[..., 1, 2]
+    g, h, i = A[..., 2, 0], A[..., 2, 1], A[..., 2, 2]
+    adj = np.empty_like(A)
+    adj[..., 0, 0] = e * i - f * h
+    adj[..., 0, 1] = c * h - b * i
+    adj[..., 0, 2] = b * f - c * e
+    adj[..., 1, 0] = f * g - d * i
+    adj[..., 1, 1] = a * i - c * g
+    adj[..., 1, 2] = c * d - a * f
+    adj[..., 2, 0] = d * h - e * g
+    adj[..., 2, 1] = b * g - a * h
+    adj[..., 2, 2] = a * e - b * d
+    return adj, a * adj[..., 0, 0] + b * adj[..., 1, 0] + c * adj[..., 2, 0]
+
+
+def _det3(A: FloatArray) -> FloatArray:
+    """Determinant of (..., 3, 3) matrices (closed form)."""
+    a, b, c = A[..., 0, 0], A[..., 0, 1], A[..., 0, 2]
+    d, e, f = A[..., 1, 0], A[..., 1, 1], A[..., 1, 2]
+    g, h, i = A[..., 2, 0], A[..., 2, 1], A[..., 2, 2]
+    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+
+
+def _eig3_min(M: FloatArray) -> FloatArray:
+    """Smallest eigenvalue of (..., 3, 3) matrices with a real spectrum (closed form, Smith 1961).
+
+    With ``m = tr M / 3``, ``B = M - m I``, ``p = √(tr(B²)/6)``, ``r = det(B/p)/2``:
+    ``λ_min = m + 2p cos(acos(r)/3 + 2π/3)``. Only spectral invariants are used, so it also holds
+    for ``Q⁻¹S`` (similar to a symmetric matrix). Absolute error ~1e-16·‖M‖.
+    """
+    m = np.trace(M, axis1=-2, axis2=-1) / 3.0
+    B = M - m[..., None, None] * np.eye(3)
+    p = np.sqrt(np.maximum(np.einsum("...ij,...ji->...", B, B), 0.0) / 6.0)
+    ps = np.where(p > 0.0, p, 1.0)
+    r = np.clip(_det3(B / ps[..., None, None]) / 2.0, -1.0, 1.0)
+    return np.where(p > 0.0, m + 2.0 * p * np.cos(np.arccos(r) / 3.0 + TWO_PI / 3.0), m)
+
+
+def _harmonic_normal(
+    mono: FloatArray, xc: FloatArray, w: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Normal equations of the harmonic model for g phase sets and k markers.
+
+    ``x_n - mean = P' b_n`` with ``b = [1, cos φ, sin φ]``: ``G = Σ w b bᵀ`` (g, k, 3, 3) and
+    ``rhs = Σ w b (x - mean)ᵀ`` (g, k, 3, 2), from one BLAS product. The data are centred so that
+    the residual ``Σ w‖x - mean‖² - tr(rhsᵀ G⁻¹ rhs)`` does not cancel catastrophically.
+    """
+    F = np.concatenate([w[..., None], xc * w[..., None]], axis=-1)  # (k, n, 3)
+    mom = _moments(mono, F)  # (g, k, 3, 6)
+    return mom[:, :, 0][..., _IDX_HARM], np.swapaxes(mom[:, :, 1:, :3], -1, -2)
+
+
+def _projective_reduce(
+    mono: FloatArray, xh: FloatArray, w: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Reduced DLT for g phase sets and k markers (Hartley-normalised samples ``xh``).
+
+    The DLT equations ``x̂ (h3·u) - h1·u = 0``, ``ŷ (h3·u) - h2·u = 0`` (u = [cos φ, sin φ, 1]) are
+    linear in h1, h2 for a fixed denominator row h3: ``h1 = Q⁻¹X h3``, ``h2 = Q⁻¹Y h3`` with
+    ``Q = Σ w u uᵀ``, ``X = Σ w x̂ u uᵀ``, ``Y = Σ w ŷ u uᵀ``, ``R = Σ w (x̂²+ŷ²) u uᵀ``. Left is
+    ``min h3ᵀ S h3`` with the Schur complement ``S = R - X Q⁻¹ X - Y Q⁻¹ Y``.
+
+    Normalisation ``h3ᵀ Q h3 = n``, i.e. mean squared homogeneous depth ``w = h3·u`` fixed, not
+    ‖h3‖ = 1 or ‖H‖ = 1: the algebraic error of a sample is ``w_i e_i`` (``e_i`` its image error),
+    so ``λ_min(S, Q) = min Σ w_i² e_i² / Σ w_i²`` is a depth-weighted mean squared image error. With
+    ‖h3‖ = 1 the fit can make every w small (short arcs, phases near Nyquist) and the error vanish
+    at wrong ω, which ruins the ω search.
+    Returns ``Q`` (ridged), ``Z = Q⁻¹[X | Y]`` (g, k, 3, 6) and ``S`` (g, k, 3, 3).
+    """
+    r2 = np.sum(xh * xh, axis=-1)
+    F = np.stack([w, xh[..., 0] * w, xh[..., 1] * w, r2 * w], axis=-1)  # (k, n, 4)
+    mom = _moments(mono, F)[..., _IDX_PROJ]  # (g, k, 4, 3, 3)
+    Q, X, Y, R = _ridge(mom[:, :, 0]), mom[:, :, 1], mom[:, :, 2], mom[:, :, 3]
+    adj, det = _adj3(Q)
+    Z = (adj @ np.concatenate([X, Y], axis=-1)) / det[..., None, None]
+    S = R - X @ Z[..., :3] - Y @ Z[..., 3:]
+    return Q, Z, 0.5 * (S + np.swapaxes(S, -1, -2))
+
+
+def _predict_at(model: AnyModel, params: FloatArray, phase: FloatArray) -> FloatArray:
+    """Predictions (k, n, 2) of params (k, ·, 3) at per-sample phases (n,)."""
+    c, s = np.cos(phase), np.sin(phase)
+    if model == "projective":
+        p = np.einsum("kij,jn->kni", params, np.stack([c, s, np.ones_like(c)]))
+        with np.errstate(all="ignore"):
+            return p[..., :2] / p[..., 2:3]
+    return np.einsum("kij,jn->kni", params, np.stack([np.ones_like(c), c, s]))
+
+
+def _rms(err: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
+    """Per-marker RMS of the point errors (k, n, 2) over valid samples (k,)."""
+    sq = np.where(mask, np.sum(err * err, axis=-1), 0.0)
+    return np.sqrt(np.sum(sq, axis=1) / np.maximum(mask.sum(axis=1), 1))
+
+
+def _make_fit(
+    model: AnyModel,
+    omega: float,
+    t_ref: float,
+    params: FloatArray,
+    residual: FloatArray,
+    n_samples: NDArray[np.int64],
+    coverage: FloatArray,
+    codes: NDArray[np.int64],
+) -> TrajectoryFit:
+    status = tuple(_STATUS_CODES[c] for c in codes.tolist())
+    valid = np.isin(codes, (_code(FitStatus.OK), _code(FitStatus.STILL)))
+    return TrajectoryFit(
+        model=model,
+        omega=float(omega),
+        t_ref=float(t_ref),
+        params=_frozen(params),  # type: ignore[arg-type]
+        residual=_frozen(residual),  # type: ignore[arg-type]
+        n_samples=_frozen(n_samples.astype(np.int64)),  # type: ignore[arg-type]
+        coverage=_frozen(coverage),  # type: ignore[arg-type]
+        status=status,
+        valid=_frozen(valid),  # type: ignore[arg-type]
+    )
+
+
+def _code(s: FitStatus) -> int:
+    return _STATUS_CODES.index(s)
+
+
+def _default_t_ref(t: FloatArray, mask: NDArray[np.bool_]) -> float:
+    """Newest timestamp with a valid sample (phase 0 = now), else 0."""
+    seen = mask.any(axis=0)
+    return float(t[seen][-1]) if seen.any() else 0.0
+
+
+def fit_trajectories(
+    t: ArrayLike,
+    xy: ArrayLike,
+    omega: float,
+    model: Model = "harmonic",
+    t_ref: float | None = None,
+    *,
+    min_coverage: float = math.pi,
+    still_tol: float = 1e-3,
+) -> TrajectoryFit:
+    """Fit every marker's trajectory model at spin rate ``omega`` [rad/s], all markers in one batch.
+
+    ``t`` (n,) [s], ``xy`` (k, n, 2) [normalised] with NaN rows for missing samples; phase
+    ``φ = ω (t - t_ref)`` (``t_ref`` defaults to the newest observed timestamp, so phase 0 is now).
+
+    - harmonic: linear least squares ``x = c + A [cos φ, sin φ]ᵀ`` (3x3 normal equations).
+    - projective: linear DLT ``x̂ × (Ĥ u) = 0`` on Hartley-normalised samples ``x̂ = T x̃``
+      (centroid 0, mean distance √2), ``u = [cos φ, sin φ, 1]``, h1, h2 eliminated in closed form,
+      the denominator row from the 3x3 generalised eigenproblem ``S h3 = λ Q h3`` (normalisation:
+      mean squared homogeneous depth fixed, see :func:`_projective_reduce`), then ``H = T⁻¹ Ĥ``,
+      unit Frobenius norm, ``H[2,2] > 0``. Exact on the perspective image of uniform circular
+      motion seen by a still camera (noise-free samples are reproduced to ~1e-12).
+
+    Status per marker, first match wins: fewer than MIN_SAMPLES[model] samples -> TOO_FEW_SAMPLES;
+    sample spread (principal RMS extent) below ``still_tol`` [normalised] -> STILL (valid, constant
+    model; e.g. a marker on the spin axis); rank loss of the normal equations (fewer than 3 distinct
+    phases, or for the projective model a non-unique h3), non-finite numbers, or a homography whose
+    depth ``w`` is not positive on the whole orbit (min/max < 1e-3: the orbit would pass through
+    infinity) -> DEGENERATE; ``coverage < min_coverage`` [rad] -> SHORT_ARC (fit kept, not valid).
+    """
+    if not math.isfinite(omega):
+        raise ValueError(f"omega must be finite, got {omega}")
+    if model not in ("harmonic", "projective"):
+        raise ValueError(f"unknown model {model!r}")
+    tt, arr, mask = _check_window(t, xy)
+    tr = _default_t_ref(tt, mask) if t_ref is None else float(t_ref)
+    if not math.isfinite(tr):
+        raise ValueError("t_ref must be finite")
+    k = arr.shape[0]
+    phase = omega * (tt - tr)
+    mean, cnt = _masked_mean(arr, mask)
+    w = mask.astype(float)
+    mono = _monomials(phase[None, :])
+    ok = np.ones(k, dtype=bool)
+    with np.errstate(all="ignore"):
+        if model == "harmonic":
+            xc = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+            G, rhs = _harmonic_normal(mono, xc, w)
+            G, rhs = G[0], rhs[0]
+            params = np.swapaxes(np.linalg.solve(_ridge(G), rhs), 1, 2).copy()  # (k, 2, 3)
+            params[:, :, 0] += mean
+            lam = np.linalg.eigvalsh(G)
+            ok &= lam[:, 0] > _RANK_TOL * np.maximum(lam[:, 2], 1e-300)
+        else:
+            xh, sigma = _hartley(arr, mask, mean)
+            Q, Z, S = (m[0] for m in _projective_reduce(mono, xh, w))
+            # generalised symmetric eigenproblem S h3 = λ Q h3 by Cholesky whitening Q = L Lᵀ
+            finite = np.all(np.isfinite(Z), axis=(1, 2)) & np.all(np.isfinite(S), axis=(1, 2))
+            lamQ = np.linalg.eigvalsh(np.where(finite[:, None, None], Q, np.eye(3)))
+            ok &= finite & (lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
+            # markers already lost (no samples, < 3 distinct phases) get harmless stand-ins so that
+            # LAPACK never sees NaN; their params are replaced by the constant model below
+            Q = np.where(ok[:, None, None], Q, np.eye(3))
+            S = np.where(ok[:, None, None], S, np.eye(3))
+            Z = np.where(ok[:, None, None], Z, 0.0)
+            Li = np.linalg.inv(np.linalg.cholesky(Q))
+            lamS, y = np.linalg.eigh(Li @ S @ np.swapaxes(Li, 1, 2))
+            h3 = np.einsum("kji,kj->ki", Li, y[:, :, 0])  # L⁻ᵀ y
+            Hn = np.stack(
+                [
+                    np.einsum("kij,kj->ki", Z[:, :, :3], h3),
+                    np.einsum("kij,kj->ki", Z[:, :, 3:], h3),
+                    h3,
+                ],
+                axis=1,
+            )
+            Tinv = np.zeros((k, 3, 3))  # x̃ = T⁻¹ x̂: undo the Hartley normalisation
+            Tinv[:, 0, 0] = Tinv[:, 1, 1] = 1.0 / sigma
+            Tinv[:, :2, 2] = mean
+            Tinv[:, 2, 2] = 1.0
+            params = Tinv @ Hn
+            params /= np.maximum(np.linalg.norm(params, axis=(1, 2), keepdims=True), 1e-300)
+            params *= np.where(params[:, 2, 2] < 0.0, -1.0, 1.0)[:, None, None]
+            # λ are weighted mean squared errors in Hartley units (samples at mean distance √2):
+            # a second (near-)zero one means h3 is not unique.
+            ok &= lamS[:, 1] > _RANK_TOL
+            rho = np.hypot(params[:, 2, 0], params[:, 2, 1])
+            ok &= params[:, 2, 2] - rho > _DEPTH_RATIO * (params[:, 2, 2] + rho)
+        ok &= np.all(np.isfinite(params), axis=(1, 2))
+        coverage = _coverage(phase[None, :], mask)
+    few = cnt < MIN_SAMPLES[model]
+    still = _spread(arr, mask, mean) < still_tol
+    codes = np.select(
+        [few, still, ~ok, coverage < min_coverage],
+        [
+            _code(s)
+            for s in (
+                FitStatus.TOO_FEW_SAMPLES,
+                FitStatus.STILL,
+                FitStatus.DEGENERATE,
+                FitStatus.SHORT_ARC,
+            )
+        ],
+        default=_code(FitStatus.OK),
+    ).astype(np.int64)
+    constant = few | still | ~ok
+    params = np.where(constant[:, None, None], _constant_params(model, mean), params)
+    residual = _rms(_predict_at(model, params, phase) - arr, mask)
+    residual = np.where(np.isfinite(residual), residual, 0.0)
+    return _make_fit(model, omega, tr, params, residual, cnt, coverage, codes)
+
+
+def static_fit(t: ArrayLike, xy: ArrayLike) -> TrajectoryFit:
+    """Model "static": each marker's prediction is its mean observed point, tangent 0.
+
+    For a target that does not spin (DESIGN §3: the servo degrades to classic IBVS). ω = 0,
+    ``t_ref`` = newest observed timestamp, coverage 0. Status OK with ≥ 1 sample, else
+    TOO_FEW_SAMPLES (prediction 0). ``residual`` = RMS distance of the samples to their mean.
+    """
+    tt, arr, mask = _check_window(t, xy)
+    mean, cnt = _masked_mean(arr, mask)
+    params = _constant_params("static", mean)
+    residual = _rms(arr - mean[:, None, :], mask)
+    codes = np.where(
+        cnt >= MIN_SAMPLES["static"], _code(FitStatus.OK), _code(FitStatus.TOO_FEW_SAMPLES)
+    ).astype(np.int64)
+    return _make_fit(
+        "static",
+        0.0,
+        _default_t_ref(tt, mask),
+        params,
+        residual,
+        cnt,
+        np.zeros(arr.shape[0]),
+        codes,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# Spin-rate estimation
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OmegaEstimate:
+    """Result of :func:`estimate_omega`.
+
+    ``omega`` [rad/s] (> 0; 0 when STILL; ``omega_init`` or 0 when TOO_FEW_SAMPLES);
+    ``residual`` [normalised]: pooled RMS of the search objective at ``omega`` over all samples of
+    the fitted markers (harmonic: image error; projective: depth-weighted image error), RMS about
+    the mean point when STILL, inf when nothing could be fitted; ``status``: OK, STILL, ALIASED
+    (ω within 3 % of omega_max: the true rate may be above Nyquist), SHORT_ARC (at this ω no
+    marker covers ``min_coverage``: the window is too short for a trustworthy rate),
+    TOO_FEW_SAMPLES;
+    ``n_evaluations``: number of ω values at which the objective was evaluated.
+    """
+
+    omega: float
+    residual: float
+    status: FitStatus
+    n_evaluations: int
+
+
+class _Objective:
+    """Pooled mean-square fit residual over markers as a vectorised function of ω (g,) -> (g,).
+
+    harmonic: ``Σ_k RSS_k / N`` (image error² [normalised²]); projective:
+    ``Σ_k n_k λ_min,k / σ_k² / N`` (depth-weighted image error², see :func:`_projective_reduce`).
+    Minimising the mean square (not its root) keeps the minimum quadratic for :func:`_refine`.
+    """
+
+    def __init__(self, t: FloatArray, arr: FloatArray, mask: NDArray[np.bool_], model: Model):
+        self.model = model
+        seen = mask.any(axis=0)
+        self.tc = t - (np.mean(t[seen]) if seen.any() else 0.0)  # phase origin is irrelevant
+        mean, cnt = _masked_mean(arr, mask)
+        self.w = mask.astype(float)
+        self.n_total = max(int(mask.sum()), 1)
+        if model == "harmonic":
+            self.x = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+            self.ss = float(np.sum(self.x * self.x))
+            self.weight = np.ones(arr.shape[0])
+        else:
+            self.x, sigma = _hartley(arr, mask, mean)
+            self.weight = cnt / (sigma * sigma)
+            self.ms0 = np.sum(self.x * self.x, axis=(1, 2)) / np.maximum(cnt, 1)
+        # bound the batch: (g, n, 6) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
+        self.chunk = max(1, min(8192 // max(arr.shape[0], 1), 32768 // max(t.size, 1)))
+        self.n_evaluations = 0
+
+    def __call__(self, omegas: ArrayLike) -> FloatArray:
+        om = np.atleast_1d(np.asarray(omegas, dtype=float))
+        self.n_evaluations += om.size
+        out = np.empty(om.size)
+        with np.errstate(all="ignore"):
+            for i in range(0, om.size, self.chunk):  # loop over chunks only, each fully batched
+                mono = _grid_monomials(om[i : i + self.chunk], self.tc)
+                if self.model == "harmonic":
+                    G, rhs = _harmonic_normal(mono, self.x, self.w)
+                    adj, det = _adj3(_ridge(G))
+                    fit = np.sum(rhs * (adj @ rhs), axis=(-1, -2)) / det  # tr(rhsᵀ G⁻¹ rhs)
+                    tot = self.ss - np.sum(fit, axis=1)
+                else:
+                    Q, _, S = _projective_reduce(mono, self.x, self.w)
+                    adj, det = _adj3(Q)
+                    lam = np.maximum(_eig3_min((adj @ S) / det[..., None, None]), 0.0)  # eig(Q⁻¹S)
+                    # Fewer than 3 distinct phases (ω at a multiple of Nyquist): Q is singular, h3
+                    # can put every sample at w = 0 and λ -> 0. Score such ω as "no fit" instead:
+                    # the mean squared spread of the marker (the constant model's error).
+                    # (λ_min >= 4 det / tr²: a small det/tr³ flags it without an eigensolve)
+                    singular = det <= 1e-12 * np.trace(Q, axis1=-2, axis2=-1) ** 3
+                    lam = np.where(singular, self.ms0[None, :], lam)
+                    tot = lam @ self.weight
+                out[i : i + self.chunk] = np.where(np.isfinite(tot), np.maximum(tot, 0.0), np.inf)
+        return out / self.n_total
+
+
+def _parabola(x: FloatArray, y: FloatArray) -> tuple[float, float] | None:
+    """Vertex (x, y) of the parabola through 3 points, None if it is not convex."""
+    s1, s2 = (y[1] - y[0]) / (x[1] - x[0]), (y[2] - y[1]) / (x[2] - x[1])
+    curv = (s2 - s1) / (x[2] - x[0])  # half the second derivative
+    if not (curv > 0.0 and math.isfinite(curv)):
+        return None
+    v = 0.5 * (x[0] + x[1]) - s1 / (2.0 * curv)
+    return float(v), float(y[1] + s1 * (v - x[1]) + curv * (v - x[0]) * (v - x[1]))
+
+
+def _refine(
+    f: _Objective, x: FloatArray, y: FloatArray, rounds: int, n_points: int = 9
+) -> tuple[float, float]:
+    """Refine the discrete minimum of equispaced samples (x, y) of f -> (argmin, min).
+
+    ``rounds`` zooms: ``n_points`` equispaced points between the best sample's neighbours (one
+    batched call each; the bracket shrinks by (n_points - 1)/2 per round, safe for any unimodal
+    basin), then a parabola through the best 3 and one Newton step on a 3-point stencil of spacing
+    1/16 of the last one at the parabola's vertex, kept inside the last bracket: the mean-square
+    objective is quadratic at its minimum, so the vertex is then accurate to ~1e-7 of the grid
+    step. This is a vectorised stand-in for a bounded Brent search: ~4 calls instead of ~15 scalar
+    ones, and the per-call overhead, not the number of points, is what costs. Returns the vertex
+    and its predicted value (clamped to [0, best sample]) or the best sample if not convex.
+    """
+    for _ in range(rounds):
+        i = int(np.argmin(y))
+        x = np.linspace(x[max(i - 1, 0)], x[min(i + 1, x.size - 1)], n_points)
+        y = f(x)
+    i = int(np.argmin(y))
+    best_x, best_y = float(x[i]), float(y[i])
+    if x.size < 3:
+        return best_x, best_y
+    j = min(max(i, 1), x.size - 2)
+    a, b = float(x[j - 1]), float(x[j + 1])
+    vert = _parabola(x[j - 1 : j + 2], y[j - 1 : j + 2])
+    if vert is None:
+        return best_x, best_y
+    v = min(max(vert[0], a), b)
+    h = float(x[1] - x[0]) / 16.0
+    xs = np.array([v - h, v, v + h])
+    ys = f(xs)
+    k = int(np.argmin(ys))
+    if ys[k] < best_y:
+        best_x, best_y = float(xs[k]), float(ys[k])
+    vert = _parabola(xs, ys)
+    if vert is None or not a <= vert[0] <= b:
+        return best_x, best_y
+    return vert[0], min(max(vert[1], 0.0), best_y)
+
+
+def _grid(lo: float, hi: float, step: float) -> FloatArray:
+    """Uniform grid over [lo, hi] with spacing <= step (at least 5, at most _MAX_GRID points)."""
+    n = int(min(max(math.ceil((hi - lo) / step) + 1, 5), _MAX_GRID))
+    return np.linspace(lo, hi, n)
+
+
+def _warm_scan(init: float, step: float, lo: float, hi: float) -> tuple[FloatArray, bool]:
+    """17 points over ``init ± 2 step`` (clipped to [lo, hi]) and whether a bound is interior."""
+    a, b = max(lo, init - 2 * step), min(hi, init + 2 * step)
+    return np.linspace(a, b, 17), a > lo
+
+
+def _direct_search(
+    f: _Objective, span: float, lo: float, hi: float, oversample: float, init: float | None
+) -> tuple[tuple[float, float], int]:
+    """Grid over [lo, hi] at step 2π/(oversample·span) on all samples, then :func:`_refine`.
+
+    With a warm start, its 17-point scan rides in the grid's batched call; see estimate_omega.
+    Returns ((ω, mean square), number of evaluations).
+    """
+    grid = _grid(lo, hi, TWO_PI / (oversample * span))
+    step = float(grid[1] - grid[0])
+    if init is None:
+        return _refine(f, grid, f(grid), rounds=3), f.n_evaluations
+    xs, lo_inside = _warm_scan(init, step, lo, hi)
+    ms_all = f(np.concatenate([grid, xs]))
+    ms_grid, ys = ms_all[: grid.size], ms_all[grid.size :]
+    i = int(np.argmin(ys))
+    on_edge = (i == 0 and lo_inside) or (i == 16 and xs[-1] < hi)
+    far = np.abs(grid - xs[i]) > 2 * step  # grid points outside the warm minimum's basin
+    rival = float(np.min(ms_grid[far], initial=math.inf))
+    if not on_edge and ys[i] <= (1.0 + _WARM_HYSTERESIS) * rival:
+        return _refine(f, xs, ys, rounds=2), f.n_evaluations
+    return _refine(f, grid, ms_grid, rounds=3), f.n_evaluations
+
+
+def _banded_search(
+    f: _Objective,
+    t: FloatArray,
+    arr: FloatArray,
+    mask: NDArray[np.bool_],
+    model: Model,
+    frames: NDArray[np.intp],
+    lo: float,
+    hi: float,
+    oversample: float,
+    init: float | None,
+) -> tuple[tuple[float, float], int]:
+    """Global search for long windows (more than 2·_BAND_SAMPLES frames) at bounded cost.
+
+    A direct grid costs ~(grid points)·(samples) ∝ n²: 0.3 s for a 60 s window at 30 fps. Instead:
+
+    - band A, slow rates: every m-th frame (≤ _BAND_SAMPLES of them) over the *whole* span T, grid
+      step 2π/(oversample·T) up to 0.8× the decimated Nyquist frequency π/(m·Δt);
+    - band B, fast rates (only if omega_max lies above band A): the last _BAND_SAMPLES frames at
+      the full rate, span T_B, grid step 2π/(oversample·T_B) from half of band A's top to
+      omega_max. Such rates make ≥ ~3 revolutions in T_B, so the short window suffices to find
+      the basin;
+    - each band's best point is then located and refined on *all* samples (band B's on a local
+      grid of the full-window step across ±2 of its own steps, since the full window's basin is
+      narrower), and the candidates are compared on all samples, the only fair comparison (a fast
+      rate aliases in band A's decimated data, a slow one is unresolved in band B's short window).
+
+    A warm start is a third candidate (its 17-point scan on all samples, two zooms), kept unless
+    the best band candidate is more than 5 % lower in mean square.
+    """
+    span = float(t[frames[-1]] - t[frames[0]])
+    step = TWO_PI / (oversample * span)
+    m = math.ceil(frames.size / _BAND_SAMPLES)
+    dt = float(np.median(np.diff(t[frames])))
+    top_a = min(hi, 0.8 * math.pi / (m * dt)) if dt > 0.0 else hi
+    evals = 0
+    cands: list[tuple[float, float]] = []
+    dec = frames[::m]
+    fa = _Objective(t[dec], arr[:, dec], mask[:, dec], model)
+    grid = _grid(lo, max(top_a, lo + step), step)
+    i = int(np.argmin(fa(grid)))
+    evals += fa.n_evaluations
+    x3 = grid[max(i - 1, 0) : i + 2]
+    cands.append(_refine(f, x3, f(x3), rounds=3))
+    if hi > top_a:
+        rec = frames[-_BAND_SAMPLES:]
+        span_b = float(t[rec[-1]] - t[rec[0]])
+        step_b = TWO_PI / (oversample * max(span_b, 1e-300))
+        lo_b = max(lo, 0.5 * top_a)
+        fb = _Objective(t[rec], arr[:, rec], mask[:, rec], model)
+        grid_b = _grid(lo_b, hi, step_b)
+        j = int(np.argmin(fb(grid_b)))
+        evals += fb.n_evaluations
+        a, b = max(lo_b, grid_b[j] - 2 * step_b), min(hi, grid_b[j] + 2 * step_b)
+        xs = _grid(a, b, step)
+        cands.append(_refine(f, xs, f(xs), rounds=3))
+    best = min(cands, key=lambda c: c[1])
+    if init is not None:
+        xs, lo_inside = _warm_scan(init, step, lo, hi)
+        ys = f(xs)
+        i = int(np.argmin(ys))
+        on_edge = (i == 0 and lo_inside) or (i == 16 and xs[-1] < hi)
+        w = _refine(f, xs, ys, rounds=2)
+        if not on_edge and w[1] <= (1.0 + _WARM_HYSTERESIS) * best[1]:
+            best = w
+    return best, evals + f.n_evaluations
+
+
+def estimate_omega(
+    t: ArrayLike,
+    xy: ArrayLike,
+    omega_min: float,
+    omega_max: float,
+    omega_init: float | None = None,
+    model: Model = "harmonic",
+    *,
+    still_tol: float = 1e-3,
+    min_coverage: float = math.pi,
+    oversample: float = 4.0,
+    local_only: bool = False,
+) -> OmegaEstimate:
+    """Spin rate ω [rad/s] shared by all markers of a rigid body, in ``[omega_min, omega_max]``.
+
+    ``local_only`` (with a warm start): only the 17-point scan of ``ω_init ± 2Δω`` and its
+    refinement, no global check; if the scan's minimum lies on its edge the full search runs.
+    For callers that track ω every frame and run the global check themselves now and then.
+
+    Objective: pooled mean-square residual of the ``model`` fits at ω of all markers with enough
+    samples (see :class:`_Objective`). Its minima have a width ~2π/T for a window span T [s], so
+
+    - *cold* search: a uniform grid of step ``Δω = 2π/(oversample·T)`` over the interval (one
+      batched evaluation of all grid points and markers), then three batched zooms and a parabolic
+      Newton step around the best grid point (:func:`_refine`, a vectorised stand-in for bounded
+      Brent).
+    - *warm* start (``omega_init`` inside the interval): a 17-point scan of ``ω_init ± 2Δω``
+      evaluated in the same batched call as the full grid. The warm basin is kept unless its scan
+      minimum lies on the scan's edge or a grid point outside it (more than 2Δω away) is more than
+      5 % lower in mean square; then it is refined by two zooms (one fewer than cold). So a wrong
+      warm start (e.g. 2x off) is caught by the data as reliably as a cold search, and a right one
+      gives continuity: with two near-equal minima the estimate does not flip between ticks.
+      Why the full grid and not a coarse one: the projective objective's basin at the true ω can
+      be as narrow as ~2π/(5T); a check grid of every other point (2Δω) accepted a 2x-wrong warm
+      start in ~1-2 % of hard cases (k = 4, three markers hidden half the time, 1 px noise).
+      Checking "only when the local residual is bad" needs an absolute notion of "bad", which the
+      model error (harmonic under perspective) and the unknown noise make unreliable. The price
+      is small: one batched call (the grid costs ~1-1.5 ms for k = 4, n = 90).
+
+    - *long* windows (more than 256 frames): the direct grid costs ∝ n² (0.3 s for 60 s at 30 fps),
+      so :func:`_banded_search` searches slow rates on decimated frames over the whole span and
+      fast rates on the most recent 128 frames, then refines and compares both on all samples.
+
+    Model choice: the projective model is exact, so its ω is unbiased but noise-limited (measured
+    std 0.6-0.9 % on 0.6-revolution windows of 3-10 cm circles at 1-1.5 m, 0.5 px noise; median
+    0.01 %, max 0.5 % at 0.3-0.6 m). The harmonic model's perspective error *biases* ω: measured
+    0.5-15 % on 0.6-1 revolution windows at 0.3-0.6 m depth, shrinking with the revolutions
+    covered (~0.1 % at 2) and vanishing under weak perspective; its variance is lower (~0.2 % in
+    the first case).
+
+    Only ω > 0 is searched: ω and -ω fit equally well, the direction of travel lives in A / H.
+    ``omega_max`` should be Nyquist, π·fps: the residual is mirror-symmetric about it for uniform
+    sampling, so a best ω within 3 % of it is reported ALIASED. If every marker with ≥ 2 samples
+    spreads less than ``still_tol`` [normalised] the target is STILL (ω = 0).
+    """
+    if not (math.isfinite(omega_min) and math.isfinite(omega_max) and 0.0 <= omega_min < omega_max):
+        raise ValueError(f"need 0 <= omega_min < omega_max, got {omega_min}, {omega_max}")
+    if model not in ("harmonic", "projective"):
+        raise ValueError(f"unknown model {model!r}")
+    if not (math.isfinite(oversample) and oversample > 0.0):
+        raise ValueError("oversample must be positive")
+    tt, arr, mask = _check_window(t, xy)
+    fallback = float(omega_init) if omega_init is not None and math.isfinite(omega_init) else 0.0
+    mean, cnt = _masked_mean(arr, mask)
+    moving = cnt >= 2
+    if not moving.any():
+        return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
+    if np.all(_spread(arr, mask, mean)[moving] < still_tol):
+        res = _rms(arr - mean[:, None, :], mask)
+        pooled = float(np.sqrt(np.sum(res**2 * cnt) / max(int(cnt.sum()), 1)))
+        return OmegaEstimate(0.0, pooled, FitStatus.STILL, 0)
+    use = cnt >= MIN_SAMPLES[model]
+    seen = mask[use].any(axis=0)
+    span = float(tt[seen].max() - tt[seen].min()) if seen.any() else 0.0
+    if not use.any() or not span > 0.0:
+        return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
+
+    f = _Objective(tt, arr[use], mask[use], model)
+    frames = np.flatnonzero(seen)  # frames in which some fitted marker was seen
+    warm = omega_init is not None and omega_min < fallback < omega_max
+    init = fallback if warm else None
+    if warm and local_only:
+        step = TWO_PI / (oversample * span)
+        xs, lo_inside = _warm_scan(fallback, step, omega_min, omega_max)
+        ys = f(xs)
+        i = int(np.argmin(ys))
+        on_edge = (i == 0 and lo_inside) or (i == xs.size - 1 and xs[-1] < omega_max)
+        best = _refine(f, xs, ys, rounds=2) if not on_edge else (math.nan, math.inf)
+        n_eval = f.n_evaluations
+    if warm and local_only and math.isfinite(best[0]):
+        pass
+    elif frames.size > 2 * _BAND_SAMPLES:
+        best, n_eval = _banded_search(
+            f, tt, arr[use], mask[use], model, frames, omega_min, omega_max, oversample, init
+        )
+    else:
+        best, n_eval = _direct_search(f, span, omega_min, omega_max, oversample, init)
+    omega, ms = best
+    status = FitStatus.OK
+    if omega >= (1.0 - _ALIAS_FRACTION) * omega_max:
+        status = FitStatus.ALIASED
+    else:
+        ph = omega * (tt - tt[seen].min())
+        if float(np.max(_coverage(ph[None, :], mask[use]))) < min_coverage:
+            status = FitStatus.SHORT_ARC
+    resid = math.sqrt(ms) if math.isfinite(ms) else math.inf
+    return OmegaEstimate(omega, resid, status, n_eval)

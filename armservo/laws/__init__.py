@@ -1,0 +1,57 @@
+"""Error laws, selectable by name (DESIGN §4): ``classic``, ``paper``, ``on_ellipse``, ``phase``.
+
+Each law turns the observations into a task error ``e`` and its interaction matrix ``L``
+(``ė = L v_c``), in the manner of ViSP's ``vpServo`` (explicit choice of feature and matrix).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from armservo.laws.base import ErrorLaw, LawInput, LawOutput, LawStatus, inactive
+from armservo.laws.classic import ClassicLaw
+from armservo.laws.on_ellipse import OnEllipseLaw
+from armservo.laws.paper import PaperLaw
+from armservo.laws.phase import PhaseLaw
+from armservo.laws.trajectory import TrajectoryLaw
+
+#: Law constructors by name.
+LAWS: dict[str, Callable[..., ErrorLaw]] = {
+    "classic": ClassicLaw,
+    "paper": PaperLaw,
+    "on_ellipse": OnEllipseLaw,
+    "phase": PhaseLaw,
+}
+
+DEFAULT_LAW = "phase"
+
+
+def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
+    """Law by name (or pass an :class:`ErrorLaw` through).
+
+    Raises:
+        ValueError: unknown name (the message lists the known ones).
+    """
+    if isinstance(name, ErrorLaw):
+        return name
+    if name not in LAWS:
+        raise ValueError(f"unknown law {name!r}; known laws: {', '.join(sorted(LAWS))}")
+    return LAWS[name](**options)
+
+
+__all__ = [
+    "DEFAULT_LAW",
+    "LAWS",
+    "ClassicLaw",
+    "ErrorLaw",
+    "LawInput",
+    "LawOutput",
+    "LawStatus",
+    "OnEllipseLaw",
+    "PaperLaw",
+    "PhaseLaw",
+    "TrajectoryLaw",
+    "inactive",
+    "make_law",
+]

@@ -1,0 +1,53 @@
+"""The paper's law, eq. 15 as printed, with the correct Jacobian (DESIGN §4.2).
+
+``e1 = C(x0-x*)/a + S(y0-y*)/b``, ``e2 = -S(x0-x*)/a + C(y0-y*)/b`` per marker, from the fitted
+ellipse ``(x0, y0, a, b, α)`` of its trace. Its interaction matrix chains the exact partial
+derivatives of ``e`` with the paper's 3-point ellipse-parameter matrices (eq. 12-13, corrected).
+Note: (15) is zero only when ``s*`` is the ellipse *centre*, not when it is on the ellipse as the
+paper's text says. Kept to reproduce the paper; documented as such.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from armservo.ellipse_jacobians import paper_error, paper_error_jacobian
+from armservo.laws.base import LawInput, LawOutput, LawStatus, inactive
+from armservo.laws.trajectory import TrajectoryLaw
+from armservo.traces import TraceEstimate
+
+
+def ellipse_arrays(est: TraceEstimate) -> tuple[np.ndarray, np.ndarray]:
+    """Ellipse parameters (k, 5) ``x0, y0, a, b, α`` of the trusted traces and the mask (k,)."""
+    assert est.fit is not None
+    k = est.fit.k
+    params = np.zeros((k, 5))
+    ok = est.valid.copy()
+    for i, ell in enumerate(est.fit.ellipses()):
+        if ell is None or not ok[i] or ell.b <= 1e-9:
+            ok[i] = False
+            continue
+        params[i] = (ell.x0, ell.y0, ell.a, ell.b, ell.alpha)
+    return params, ok
+
+
+class PaperLaw(TrajectoryLaw):
+    """Eq. 15 of the paper with the corrected interaction matrix (see module docstring)."""
+
+    name = "paper"
+
+    def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
+        params, ok = ellipse_arrays(est)
+        k = inp.xy.shape[0]
+        if int(ok.sum()) < self._estimator().min_markers:
+            return inactive(LawStatus.DEGENERATE, k, **info)
+        x0, y0, a, b, al = params[ok].T
+        xs, ys = inp.desired[ok].T
+        e = paper_error(x0, y0, a, b, al, xs, ys).ravel()
+        L = paper_error_jacobian(x0, y0, a, b, al, xs, ys, inp.depth).reshape(-1, 6)
+        centres = np.full((k, 2), np.nan)
+        centres[ok] = params[ok, :2]
+        info.update(ellipses=params, ellipse_ok=ok)
+        return LawOutput(LawStatus.OK, e, L, centres, centres - inp.desired, info)

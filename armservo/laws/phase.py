@@ -1,0 +1,101 @@
+"""The phase-aligned law (DESIGN §4.4, beyond the paper; the default).
+
+Rigid body, one clock: at the desired pose every marker passes through its desired point at the
+same phase. From the trajectory models predict ``x̂_i(τ)`` and take
+
+    τ* = argmin_τ Σ_i ‖x̂_i(τ) - s*_i‖²          (grid over one period, then Gauss-Newton)
+    e  = stack_i(x̂_i(τ*) - s*_i)                 (2k rows)
+    L  = (I - t̂ t̂ᵀ) L_points(x̂(τ*), Ẑ),  t̂ = stacked dx̂/dτ, normalised.
+
+``x̂_i(τ*)`` is the image of a fixed 3D point (the marker at that phase), so its interaction matrix
+is the point matrix; removing the tangent component accounts for τ* sliding as the camera moves
+(envelope theorem at the optimum). The one-dimensional null space left is the orbit about the
+spin axis, the problem's true symmetry (made exact by dropping the smallest singular direction): the camera reaches the desired pose up to a rotation about
+the spin axis. No ellipse axes are needed, so edge-on traces are fine.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from armservo.interaction import point_interaction
+from armservo.laws.base import LawInput, LawOutput, LawStatus
+from armservo.laws.trajectory import TrajectoryLaw
+from armservo.traces import TraceEstimate
+
+
+def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
+                iterations: int = 4) -> float:
+    """Phase τ* [rad] minimising ``Σ_i ‖x̂_i(τ) - s*_i‖²``.
+
+    Args:
+        predict: callable phase (m,) -> (k, m, 2).
+        tangent: callable phase (m,) -> (k, m, 2), d x̂/dτ.
+        desired: (k, 2).
+        grid: grid points over one period.
+        iterations: Gauss-Newton refinements.
+    """
+    taus = np.arange(grid) * (2 * np.pi / grid)
+    cost = np.sum((predict(taus) - desired[:, None, :]) ** 2, axis=(0, 2))
+    tau = float(taus[int(np.argmin(cost))])
+    step_max = 2 * np.pi / grid
+    for _ in range(iterations):
+        r = predict(np.array([tau]))[:, 0, :] - desired
+        d = tangent(np.array([tau]))[:, 0, :]
+        g, h = float(np.sum(r * d)), float(np.sum(d * d))
+        if h <= 1e-300:
+            break
+        tau -= float(np.clip(g / h, -step_max, step_max))
+    return tau % (2 * np.pi)
+
+
+class PhaseLaw(TrajectoryLaw):
+    """Phase-aligned trajectory error (see module docstring).
+
+    Args:
+        grid: phase grid size of the τ* search.
+        trace_options: see :class:`~armservo.laws.trajectory.TrajectoryLaw`.
+    """
+
+    name = "phase"
+
+    def __init__(self, grid: int = 72, **trace_options: Any) -> None:
+        super().__init__(**trace_options)
+        self.grid = int(grid)
+
+    def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
+        fit = est.fit
+        assert fit is not None
+        v = est.valid
+        s_star = inp.desired[v]
+
+        def predict(tau: np.ndarray) -> np.ndarray:
+            return fit.predict(tau)[v]
+
+        def tangent(tau: np.ndarray) -> np.ndarray:
+            return fit.tangent(tau)[v]
+
+        tau = align_phase(predict, tangent, s_star, self.grid)
+        x_hat = predict(np.array([tau]))[:, 0, :]
+        t_vec = tangent(np.array([tau]))[:, 0, :].ravel()
+        e = (x_hat - s_star).ravel()
+        L = point_interaction(x_hat, inp.depth)
+        nt = float(np.linalg.norm(t_vec))
+        if nt > 1e-12:
+            t_hat = t_vec / nt
+            L = L - np.outer(t_hat, t_hat @ L)
+            # The projection leaves one weak direction, the orbit about the spin axis. It is
+            # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
+            # would turn fit noise into large motions along the orbit. Make the symmetry exact.
+            U, S, Vt = np.linalg.svd(L, full_matrices=False)
+            L = L - S[-1] * np.outer(U[:, -1], Vt[-1])
+        k = inp.xy.shape[0]
+        features = np.full((k, 2), np.nan)
+        features[v] = x_hat
+        info.update(tau=tau)
+        # The desired view has the markers at depth Ẑ at phase τ*: the depth scale for the
+        # next frame's ego-motion compensation.
+        self._estimator().set_reference_phase(tau)
+        return LawOutput(LawStatus.OK, e, L, features, features - inp.desired, info)

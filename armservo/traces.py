@@ -1,0 +1,345 @@
+"""Feature traces: per-marker sliding windows of observations, ego-motion compensation, and the
+trajectory estimate (shared spin rate ω plus one trajectory model per marker) built on them.
+
+DESIGN §3. Each frame stores ``(t, x_i, camera pose)``; the pose comes from the arm's own forward
+kinematics at capture time, which the controller is allowed to know. A trace is an ellipse only
+for a still camera, so before fitting every stored observation is re-expressed in the *current*
+camera frame (ego-motion compensation): back-projected at the depth estimate Ẑ from the camera
+pose of its capture, ``X_w = R_j Ẑ [x, y, 1]ᵀ + p_j``, and projected into the current camera,
+``X_c = R_nowᵀ (X_w - p_now)``. As the camera slows down the correction vanishes, so the fixed
+point is unbiased even with a rough Ẑ.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from armservo.fits import (
+    FitStatus,
+    OmegaEstimate,
+    TrajectoryFit,
+    estimate_omega,
+    fit_trajectories,
+    static_fit,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+class TraceBuffer:
+    """Ring buffer of the last ``capacity`` frames: timestamps, normalised points, camera poses.
+
+    Args:
+        k: number of markers.
+        capacity: frames kept at most.
+    """
+
+    def __init__(self, k: int, capacity: int) -> None:
+        if capacity < 2:
+            raise ValueError("capacity must be >= 2 frames")
+        self.k = int(k)
+        self.capacity = int(capacity)
+        self._t = np.zeros(capacity)
+        self._xy = np.full((capacity, k, 2), np.nan)
+        self._R = np.zeros((capacity, 3, 3))
+        self._p = np.zeros((capacity, 3))
+        self._n = 0
+        self._head = 0  # next slot to write
+
+    def __len__(self) -> int:
+        return self._n
+
+    def clear(self) -> None:
+        """Forget every stored frame."""
+        self._n = 0
+        self._head = 0
+
+    def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
+        """Store one frame: time [s], (k, 2) normalised points (NaN rows unseen), world <- camera."""
+        i = self._head
+        self._t[i] = t
+        self._xy[i] = xy
+        self._R[i] = camera_pose.rotation
+        self._p[i] = camera_pose.translation
+        self._head = (i + 1) % self.capacity
+        self._n = min(self._n + 1, self.capacity)
+
+    def _order(self, last: int | None) -> NDArray[np.int64]:
+        n = self._n if last is None else min(int(last), self._n)
+        return (self._head - n + np.arange(n)) % self.capacity
+
+    def distances(self, position: FloatArray, last: int | None = None) -> FloatArray:
+        """Distance [m] of each stored camera position (n,), oldest first, to ``position``."""
+        return np.linalg.norm(self._p[self._order(last)] - np.asarray(position), axis=1)
+
+    def times(self, last: int | None = None) -> FloatArray:
+        """Timestamps (n,) oldest first, of the newest ``last`` frames (default all)."""
+        return self._t[self._order(last)]
+
+    def raw(self, last: int | None = None) -> FloatArray:
+        """Stored points (k, n, 2) as observed, oldest first."""
+        return np.swapaxes(self._xy[self._order(last)], 0, 1)
+
+    def compensated(self, camera_pose: pin.SE3, depth: float | FloatArray,
+                    last: int | None = None) -> FloatArray:
+        """Stored points re-expressed in the camera frame ``camera_pose`` (k, n, 2).
+
+        Each point is back-projected at its depth [m] (a scalar, or (k, n) per sample) from its
+        own capture pose and projected into ``camera_pose``. Points that would land behind the
+        camera become NaN.
+        """
+        idx = self._order(last)
+        xy = self._xy[idx]  # (n, k, 2)
+        Z = np.asarray(depth, dtype=float)
+        Z = Z.T[:, :, None] if Z.ndim == 2 else Z
+        ray = np.concatenate([xy, np.ones(xy.shape[:2] + (1,))], axis=2) * Z  # (n, k, 3)
+        # Relative pose of each capture camera in the current one: R_rel = R_nowᵀ R_j,
+        # p_rel = R_nowᵀ (p_j - p_now).
+        Rn = np.asarray(camera_pose.rotation)
+        R_rel = np.einsum("ji,njk->nik", Rn, self._R[idx])
+        p_rel = (self._p[idx] - np.asarray(camera_pose.translation)) @ Rn
+        X = np.einsum("nij,nkj->nki", R_rel, ray) + p_rel[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = X[..., :2] / X[..., 2:3]
+        out[X[..., 2] <= 1e-6] = np.nan
+        return np.swapaxes(out, 0, 1)
+
+
+class TraceStatus(str, enum.Enum):
+    """Whether the traces can be trusted this frame."""
+
+    OK = "ok"
+    #: Not enough frames or phase coverage yet (or no longer): wait at rest.
+    WAITING = "waiting"
+    #: No measurable motion: a still target (use the points themselves).
+    STILL = "still"
+    #: The best rate sits at the Nyquist limit π·fps: the motion may alias.
+    ALIASED = "aliased"
+    #: Too few markers have a trustworthy fit.
+    TOO_FEW = "too_few"
+
+
+@dataclass(frozen=True)
+class TraceEstimate:
+    """The traces' state for one frame.
+
+    Attributes:
+        status: :class:`TraceStatus`.
+        fit: the trajectory fit (compensated into the current camera), or None.
+        omega: estimated spin rate [rad/s] (0 when still or unknown).
+        valid: (k,) markers whose fit is trusted.
+        n_frames: frames used.
+        span_s: time spanned by the frames used [s].
+    """
+
+    status: TraceStatus
+    fit: TrajectoryFit | None
+    omega: float
+    valid: NDArray[np.bool_]
+    n_frames: int
+    span_s: float
+
+
+class TraceEstimator:
+    """Keeps the traces of k markers and fits them every frame.
+
+    Args:
+        k: number of markers.
+        fps: camera frame rate [Hz]; sets the Nyquist bound ω < π·fps.
+        model: ``"projective"`` (exact for a still camera) or ``"harmonic"``.
+        compensate: re-express stored samples in the current camera (continuous servoing).
+        omega_min: smallest spin rate searched [rad/s].
+        window_revolutions: phase span of the window the trajectories are fitted on [rev].
+        omega_window_revolutions: phase span of the window ω is estimated on [rev]; the
+            trajectory window extends to it over frames captured while the camera stayed within
+            ``still_radius`` [m] of where it is now (less noise once the arm has settled).
+        max_window_s: the most history kept [s] (also the slowest rate usable: 1 rev in it).
+        min_coverage: phase span a marker's samples must cover to be trusted [rad].
+        min_markers: trusted markers needed.
+        still_tol: sample spread below which a marker does not move [normalised].
+        min_still_s: time a target must be seen not moving before it is declared still [s].
+        min_window_s: the shortest window fitted [s].
+        global_search_s: period of the full-band ω search; in between ω is tracked locally [s].
+        depth_from_fit: compensate with per-sample depths from the projective fit's depth profile
+            (scaled to Ẑ at the reference phase) instead of one Ẑ for all.
+    """
+
+    def __init__(
+        self,
+        k: int,
+        fps: float,
+        *,
+        model: str = "projective",
+        compensate: bool = True,
+        omega_min: float = 0.05,
+        window_revolutions: float = 1.0,
+        omega_window_revolutions: float = 2.5,
+        still_radius: float = 0.002,
+        max_window_s: float = 60.0,
+        min_coverage: float = 0.55 * math.pi,
+        min_markers: int = 3,
+        still_tol: float = 2e-3,
+        min_still_s: float = 1.0,
+        min_window_s: float = 2.0,
+        global_search_s: float = 1.0,
+        depth_from_fit: bool = True,
+    ) -> None:
+        if model not in ("projective", "harmonic"):
+            raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
+        if fps <= 0 or omega_min <= 0 or window_revolutions <= 0 or max_window_s <= 0:
+            raise ValueError("fps, omega_min, window_revolutions and max_window_s must be > 0")
+        self.k = int(k)
+        self.fps = float(fps)
+        self.model = model
+        self.compensate = bool(compensate)
+        self.omega_min = float(omega_min)
+        self.omega_max = math.pi * self.fps
+        self.window_revolutions = float(window_revolutions)
+        self.omega_window_revolutions = max(float(omega_window_revolutions), self.window_revolutions)
+        self.still_radius = float(still_radius)
+        self.min_coverage = float(min_coverage)
+        self.min_markers = int(min_markers)
+        self.still_tol = float(still_tol)
+        self.min_still_s = float(min_still_s)
+        self.min_frames = max(5, int(math.ceil(min_window_s * self.fps)))
+        self.global_every = max(1, int(round(global_search_s * self.fps)))
+        self._since_global = 0
+        self.buffer = TraceBuffer(self.k, max(2, int(math.ceil(max_window_s * self.fps))))
+        self.depth_from_fit = bool(depth_from_fit)
+        self._omega: float | None = None
+        self._fit_prev: TrajectoryFit | None = None
+        self._ref_phase: float | None = None
+
+    def reset(self) -> None:
+        """Forget all samples and the rate estimate."""
+        self.buffer.clear()
+        self._omega = None
+        self._fit_prev = None
+        self._ref_phase = None
+
+    def clear_samples(self) -> None:
+        """Forget the samples but keep the rate estimate as a warm start."""
+        self.buffer.clear()
+        self._fit_prev = None
+
+    def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
+        """Record one frame (normalised points, NaN rows unseen)."""
+        self.buffer.push(t, xy, camera_pose)
+
+    def set_reference_phase(self, phase: float | None) -> None:
+        """Phase [rad] of the last fit at which the markers' depth is the estimate Ẑ (the phase
+        law's τ*: the desired view); None: Ẑ is the mean depth over each orbit."""
+        self._ref_phase = phase
+
+    def _depths(self, t: FloatArray, depth: float) -> float | FloatArray:
+        """Per-sample depths (k, n) [m] for compensation, from the last projective fit.
+
+        The homogeneous depth ``w(φ) = H[2]·[cos φ, sin φ, 1]`` of a projective trajectory is
+        proportional to the marker's depth: its relative variation along the orbit is known,
+        only the scale is not. Scaled so that the depth is Ẑ at the reference phase, it makes
+        compensation exact for the depth profile of an oblique orbit (markers nearer and
+        farther than Ẑ), which a single Ẑ gets wrong by the orbit's whole depth range.
+        """
+        fit = self._fit_prev
+        if not self.depth_from_fit or fit is None or fit.model != "projective":
+            return depth
+        h3 = fit.params[:, 2, :]  # (k, 3)
+        ph = fit.phase_at(t)
+        w = h3[:, :1] * np.cos(ph) + h3[:, 1:2] * np.sin(ph) + h3[:, 2:3]  # (k, n)
+        if self._ref_phase is None:
+            w_ref = h3[:, 2]
+        else:
+            w_ref = h3[:, 0] * math.cos(self._ref_phase) + h3[:, 1] * math.sin(
+                self._ref_phase) + h3[:, 2]
+        ok = fit.valid & (w_ref > 1e-9)
+        ratio = np.where(ok[:, None], w / np.where(ok, w_ref, 1.0)[:, None], 1.0)
+        # A bad fit must not send samples to absurd depths.
+        return depth * np.clip(ratio, 0.25, 4.0)
+
+    def _window(self, camera_pose: pin.SE3, depth: float, last: int | None
+                ) -> tuple[FloatArray, FloatArray]:
+        t = self.buffer.times(last)
+        if not self.compensate:
+            return t, self.buffer.raw(last)
+        return t, self.buffer.compensated(camera_pose, self._depths(t, depth), last)
+
+    def _frames_for(self, omega: float, revolutions: float) -> int:
+        """Frames covering ``revolutions`` at rate ``omega`` [rad/s], at least ``min_window_s``."""
+        rev = revolutions * 2 * math.pi / omega * self.fps
+        return max(int(math.ceil(rev)), self.min_frames)
+
+    def _fit_frames(self, omega: float, camera_pose: pin.SE3) -> int:
+        """Frames to fit the trajectories on: ``window_revolutions``, extended up to
+        ``omega_window_revolutions`` over the frames captured within ``still_radius`` of the
+        current camera position, where compensation with a wrong Ẑ cannot distort them."""
+        short = self._frames_for(omega, self.window_revolutions)
+        long = min(self._frames_for(omega, self.omega_window_revolutions), len(self.buffer))
+        if long <= short:
+            return short
+        d = self.buffer.distances(camera_pose.translation, long)  # oldest first
+        far = np.flatnonzero(d > self.still_radius)
+        n_still = long if far.size == 0 else long - 1 - int(far[-1])
+        return max(short, n_still)
+
+    def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
+        """Fit the traces as seen from ``camera_pose`` (the current camera)."""
+        n = len(self.buffer)
+        none = np.zeros(self.k, dtype=bool)
+        if n < self.min_frames:
+            return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, n, 0.0)
+        # ω is estimated on a long window (several passes of each marker pin down the period,
+        # even for markers seen half a turn only), the trajectories on a short one (less
+        # compensation error while the camera moves). Before ω is known, use all the history.
+        last = self._frames_for(self._omega, self.omega_window_revolutions) if self._omega else None
+        t, xy = self._window(camera_pose, depth, last)
+        span = float(t[-1] - t[0])
+        fresh = bool(np.any(np.all(np.isfinite(self.buffer.raw(1)), axis=2)))
+        if self._omega and not fresh:
+            # Nothing new seen this frame: no new information on ω, keep it (refit only).
+            est = OmegaEstimate(self._omega, 0.0, FitStatus.OK, 0)
+        else:
+            # Track ω locally every frame; search the whole band now and then (and at once
+            # when the local minimum leaves its bracket), which catches a wrong warm start.
+            # The projective model is exact for the (compensated) still-camera image of
+            # circular motion; the harmonic one biases ω by several % under perspective.
+            self._since_global += 1
+            local = self._omega is not None and self._since_global < self.global_every
+            est = estimate_omega(t, xy, self.omega_min, self.omega_max, self._omega,
+                                 model=self.model, still_tol=self.still_tol,
+                                 min_coverage=self.min_coverage, local_only=local)
+            if not local:
+                self._since_global = 0
+        if est.status is FitStatus.STILL:
+            seen = np.any(np.all(np.isfinite(xy), axis=2), axis=0)
+            seen_span = float(t[seen][-1] - t[seen][0]) if seen.sum() > 1 else 0.0
+            if seen_span < self.min_still_s:
+                return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
+            fit = static_fit(t, xy)
+            return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t), span)
+        if est.status is FitStatus.ALIASED:
+            return TraceEstimate(TraceStatus.ALIASED, None, est.omega, none, len(t), span)
+        if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
+            return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
+        omega = est.omega
+        need = self._fit_frames(omega, camera_pose)
+        if need < len(t):
+            t, xy = self._window(camera_pose, depth, need)
+            span = float(t[-1] - t[0])
+        fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                               min_coverage=self.min_coverage, still_tol=self.still_tol)
+        valid = fit.valid.copy()
+        if int(valid.sum()) < self.min_markers:
+            covered = float(np.max(fit.coverage)) if fit.coverage.size else 0.0
+            status = TraceStatus.WAITING if covered < self.min_coverage else TraceStatus.TOO_FEW
+            return TraceEstimate(status, fit, omega, valid, len(t), span)
+        # Only a rate that gave trusted fits becomes the warm start and sizes the window: a
+        # rate from a short, early window must not lock the estimator onto its own window.
+        self._omega = omega
+        self._fit_prev = fit
+        return TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span)
