@@ -67,7 +67,7 @@ class Arm:
         self.a_max = np.array(a_max, dtype=float)
         self.q_home = as_vector(q_home, model.nq, "q_home")
         if np.any(self.q_home < self.q_min) or np.any(self.q_home > self.q_max):
-            bad = [model.names[j + 1] for j in np.flatnonzero(
+            bad = [model.names[int(j) + 1] for j in np.flatnonzero(
                 (self.q_home < self.q_min) | (self.q_home > self.q_max))]
             raise ValueError(f"q_home is outside the position limits of joints {bad}")
         self._urdf = urdf

@@ -7,6 +7,7 @@ Normalised coordinates ``x = X/Z, y = Y/Z``; pixels ``u = fx*x + cx, v = fy*y + 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,9 +38,9 @@ class Camera:
     min_depth: float = 1e-3
 
     def __post_init__(self) -> None:
-        for name in ("fx", "fy", "cx", "cy", "min_depth"):
+        for name in ("fx", "fy", "cx", "cy", "min_depth", "width", "height"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"Camera.{name} must be a finite number, got {value!r}")
         if self.fx <= 0 or self.fy <= 0:
             raise ValueError(f"Camera focal lengths must be > 0, got fx={self.fx}, fy={self.fy}")
@@ -67,7 +68,7 @@ class Camera:
         """
         P = as_points(points_camera, 3, "points_camera")
         Z = P[:, 2]
-        ahead = Z >= self.min_depth
+        ahead = self.min_depth <= Z
         out = np.full((P.shape[0], 2), np.nan)
         Zs = Z[ahead]
         out[ahead, 0] = self.fx * P[ahead, 0] / Zs + self.cx

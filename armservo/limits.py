@@ -6,8 +6,9 @@ For a tick of length ``dt`` the joint velocity ``q̇`` must satisfy, per joint:
 - position: ``γ (q_min + m - q)/dt <= q̇ <= γ (q_max - m - q)/dt`` (margin m, gain γ <= 1), and
   no faster toward a limit than a stop within the remaining distance d allows at the
   acceleration limit a, for a zero-order-hold command:
-  ``q̇ <= a·dt·(-1/2 + sqrt(1/4 + 2d/(a·dt²)))`` (the exact discrete braking bound:
-  holding it on one tick leaves ``q̇ - a·dt`` admissible on the next);
+  ``q̇ <= a·dt·(-1/2 + sqrt(1/4 + 2d'/(a·dt²)))`` with ``d' = d - a·dt²/8`` (the discrete
+  braking bound of a zero-order-hold staircase: holding it on one tick leaves ``q̇ - a·dt``
+  admissible on the next; the a·dt²/8 covers speeds between whole multiples of a·dt);
 - acceleration: ``q̇_prev - a·dt <= q̇ <= q̇_prev + a·dt``.
 
 The bounds are built so that ``lb <= ub`` always. A joint outside its position limits gets an
@@ -87,7 +88,9 @@ class JointLimits:
     def _braking(self, distance: FloatArray, dt: float) -> FloatArray:
         """Largest speed toward a limit ``distance`` [rad] away that still stops in time."""
         adt = self.a_max * dt
-        d = np.maximum(distance, 0.0)
+        # v²/2a + v·dt/2 is the stopping distance for v a whole multiple of a·dt; in between
+        # the staircase needs up to a·dt²/8 more: keep that in reserve.
+        d = np.maximum(distance - 0.125 * adt * dt, 0.0)
         return adt * (np.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)
 
     def bounds(self, q: ArrayLike, qdot_prev: ArrayLike, dt: float) -> VelocityBounds:

@@ -15,8 +15,8 @@ import numpy as np
 import osqp
 import qpsolvers
 import scipy.sparse as sp
-from scipy.optimize import lsq_linear
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import lsq_linear
 
 from armservo.limits import VelocityBounds
 
@@ -127,7 +127,7 @@ class QPSolver:
                              warm_starting=True, max_iter=4000)
         else:
             self._osqp.update(Px=Px, q=g, l=lb, u=ub)
-        res = self._osqp.solve()
+        res = self._osqp.solve(raise_error=False)
         status = str(res.info.status)
         if res.info.status_val not in (osqp.SolverStatus.OSQP_SOLVED,
                                        osqp.SolverStatus.OSQP_SOLVED_INACCURATE):
@@ -150,7 +150,7 @@ class QPSolver:
             res = lsq_linear(R[:, free], b - R[:, fixed] @ lb[fixed], bounds=(lb[free], ub[free]),
                              method="bvls", tol=1e-12)
             x[free] = res.x
-        except (np.linalg.LinAlgError, ValueError):
+        except Exception:  # the last resort must never raise into the control loop
             return None
         return bounds.clip(x) if np.all(np.isfinite(x)) else None
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import importlib.metadata
 import math
 import os
-import tomllib
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import tomllib
 
 _ERD = "example-robot-data"
 _ENV_DIR = "ARMSERVO_ROBOTS_DIR"

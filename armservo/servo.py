@@ -220,7 +220,7 @@ class VisualServo:
         twist = Jc @ qdot if Jc is not None else np.zeros(6)
         nan = np.full((self.k, 2), np.nan)
         if law is None:
-            return ServoOutput(t, qdot, status, LawStatus.TOO_FEW_MARKERS, np.zeros(0), math.nan,
+            return ServoOutput(t, qdot, status, LawStatus.NOT_RUN, np.zeros(0), math.nan,
                                n_visible, twist, nan, detail)
         res = law.residual[np.all(np.isfinite(law.residual), axis=1)]
         scale = np.array([self.camera.fx, self.camera.fy])
@@ -311,7 +311,7 @@ class VisualServo:
     def _nullspace(self, J: FloatArray) -> FloatArray:
         """Orthonormal basis (r, n) of the null space of the task Jacobian."""
         _, S, Vt = np.linalg.svd(J, full_matrices=True)
-        rank = int(np.sum(S > 1e-6 * max(S[0], 1e-12))) if S.size else 0
+        rank = int(np.sum(1e-6 * max(S[0], 1e-12) < S)) if S.size else 0
         return Vt[rank:]
 
     def bounds(self, q: ArrayLike) -> VelocityBounds:

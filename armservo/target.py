@@ -136,7 +136,7 @@ def satellite_mockup(
     layout: str = "square",
     *,
     bus_size: tuple[float, float, float] = (0.2, 0.2, 0.2),
-    marker_span: float = 0.1,
+    marker_span: float = 0.16,
     panel_size: tuple[float, float, float] = (0.35, 0.15, 0.01),
 ) -> RigidTarget:
     """A satellite mock-up: a bus box with two solar panels, markers on its front face.

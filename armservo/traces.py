@@ -74,10 +74,6 @@ class TraceBuffer:
         n = self._n if last is None else min(int(last), self._n)
         return (self._head - n + np.arange(n)) % self.capacity
 
-    def distances(self, position: FloatArray, last: int | None = None) -> FloatArray:
-        """Distance [m] of each stored camera position (n,), oldest first, to ``position``."""
-        return np.linalg.norm(self._p[self._order(last)] - np.asarray(position), axis=1)
-
     def times(self, last: int | None = None) -> FloatArray:
         """Timestamps (n,) oldest first, of the newest ``last`` frames (default all)."""
         return self._t[self._order(last)]
@@ -156,15 +152,15 @@ class TraceEstimator:
         compensate: re-express stored samples in the current camera (continuous servoing).
         omega_min: smallest spin rate searched [rad/s].
         window_revolutions: phase span of the window the trajectories are fitted on [rev].
-        omega_window_revolutions: phase span of the window ω is estimated on [rev]; the
-            trajectory window extends to it over frames captured while the camera stayed within
-            ``still_radius`` [m] of where it is now (less noise once the arm has settled).
+        omega_window_revolutions: phase span of the window ω is estimated on [rev].
         max_window_s: the most history kept [s] (also the slowest rate usable: 1 rev in it).
         min_coverage: phase span a marker's samples must cover to be trusted [rad].
         min_markers: trusted markers needed.
         still_tol: sample spread below which a marker does not move [normalised].
         min_still_s: time a target must be seen not moving before it is declared still [s].
         min_window_s: the shortest window fitted [s].
+        min_revolutions: the first ω is trusted once the window spans this many revolutions.
+        omega_update_s: period of the local ω refinement [s]; in between ω is held.
         global_search_s: period of the full-band ω search; in between ω is tracked locally [s].
         depth_from_fit: compensate with per-sample depths from the projective fit's depth profile
             (scaled to Ẑ at the reference phase) instead of one Ẑ for all.
@@ -180,14 +176,15 @@ class TraceEstimator:
         omega_min: float = 0.05,
         window_revolutions: float = 1.0,
         omega_window_revolutions: float = 2.5,
-        still_radius: float = 0.002,
         max_window_s: float = 60.0,
         min_coverage: float = 0.55 * math.pi,
         min_markers: int = 3,
         still_tol: float = 2e-3,
         min_still_s: float = 1.0,
         min_window_s: float = 2.0,
-        global_search_s: float = 1.0,
+        min_revolutions: float = 0.75,
+        omega_update_s: float = 0.2,
+        global_search_s: float = 2.0,
         depth_from_fit: bool = True,
     ) -> None:
         if model not in ("projective", "harmonic"):
@@ -202,14 +199,16 @@ class TraceEstimator:
         self.omega_max = math.pi * self.fps
         self.window_revolutions = float(window_revolutions)
         self.omega_window_revolutions = max(float(omega_window_revolutions), self.window_revolutions)
-        self.still_radius = float(still_radius)
         self.min_coverage = float(min_coverage)
         self.min_markers = int(min_markers)
         self.still_tol = float(still_tol)
         self.min_still_s = float(min_still_s)
         self.min_frames = max(5, int(math.ceil(min_window_s * self.fps)))
-        self.global_every = max(1, int(round(global_search_s * self.fps)))
+        self.min_revolutions = float(min_revolutions)
+        self.global_every = max(1, int(round(global_search_s / omega_update_s)))
+        self.local_every = max(1, int(round(omega_update_s * self.fps)))
         self._since_global = 0
+        self._since_local = 0
         self.buffer = TraceBuffer(self.k, max(2, int(math.ceil(max_window_s * self.fps))))
         self.depth_from_fit = bool(depth_from_fit)
         self._omega: float | None = None
@@ -274,19 +273,6 @@ class TraceEstimator:
         rev = revolutions * 2 * math.pi / omega * self.fps
         return max(int(math.ceil(rev)), self.min_frames)
 
-    def _fit_frames(self, omega: float, camera_pose: pin.SE3) -> int:
-        """Frames to fit the trajectories on: ``window_revolutions``, extended up to
-        ``omega_window_revolutions`` over the frames captured within ``still_radius`` of the
-        current camera position, where compensation with a wrong Ẑ cannot distort them."""
-        short = self._frames_for(omega, self.window_revolutions)
-        long = min(self._frames_for(omega, self.omega_window_revolutions), len(self.buffer))
-        if long <= short:
-            return short
-        d = self.buffer.distances(camera_pose.translation, long)  # oldest first
-        far = np.flatnonzero(d > self.still_radius)
-        n_still = long if far.size == 0 else long - 1 - int(far[-1])
-        return max(short, n_still)
-
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         """Fit the traces as seen from ``camera_pose`` (the current camera)."""
         n = len(self.buffer)
@@ -300,10 +286,13 @@ class TraceEstimator:
         t, xy = self._window(camera_pose, depth, last)
         span = float(t[-1] - t[0])
         fresh = bool(np.any(np.all(np.isfinite(self.buffer.raw(1)), axis=2)))
-        if self._omega and not fresh:
-            # Nothing new seen this frame: no new information on ω, keep it (refit only).
+        self._since_local += 1
+        if self._omega and (not fresh or self._since_local < self.local_every):
+            # ω of a rigid body is constant: between updates (and when nothing new was seen)
+            # keep it and only refit the trajectories.
             est = OmegaEstimate(self._omega, 0.0, FitStatus.OK, 0)
         else:
+            self._since_local = 0
             # Track ω locally every frame; search the whole band now and then (and at once
             # when the local minimum leaves its bracket), which catches a wrong warm start.
             # The projective model is exact for the (compensated) still-camera image of
@@ -327,7 +316,11 @@ class TraceEstimator:
         if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
         omega = est.omega
-        need = self._fit_frames(omega, camera_pose)
+        if self._omega is None and span * omega < 2 * math.pi * self.min_revolutions:
+            # An arc of a circle fits many rates: trust ω only once the window spans enough
+            # of a revolution at that rate.
+            return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
+        need = self._frames_for(omega, self.window_revolutions)
         if need < len(t):
             t, xy = self._window(camera_pose, depth, need)
             span = float(t[-1] - t[0])

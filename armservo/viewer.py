@@ -38,7 +38,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import meshcat
 import meshcat.geometry as mg
@@ -53,6 +53,12 @@ from armservo._validate import as_points, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.target import RigidTarget
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from armservo.servo import ServoOutput
+    from armservo.simulation import World
 
 FloatArray = NDArray[np.float64]
 RGB = tuple[float, float, float]
@@ -91,7 +97,7 @@ def _hsv(h: float, s: float, v: float) -> RGB:
 
 
 def _hex(c: Sequence[float]) -> int:
-    r, g, b = (int(round(255 * min(max(float(x), 0.0), 1.0))) for x in c[:3])
+    r, g, b = (round(255 * min(max(float(x), 0.0), 1.0)) for x in c[:3])
     return (r << 16) | (g << 8) | b
 
 
@@ -169,6 +175,12 @@ class MeshcatViewer:
             eye).
         quiet: swallow meshcat's "You can open the visualizer..." print.
 
+    Attributes:
+        url: web address to open; zmq_url: address for other meshcat clients.
+        colors: marker i's RGB colour (target sphere, orbit, panel points, trace).
+        point_radius: radius of the panel's points [m].
+        timing: wall time of the last send, ``{"transforms_s", "traces_s"}`` [s].
+
     Raises:
         ConnectionError: ``zmq_url`` given but no meshcat server answers there.
     """
@@ -235,22 +247,25 @@ class MeshcatViewer:
         self._rec: _Recording | None = None
         self._rec_active = False
         self._rec_data = arm.model.createData()
-        self._desired: FloatArray | None = None
+        self.desired_px: FloatArray | None = None
         self.timing: dict[str, float] = {}
 
         self._root = self._vis[ROOT]
-        self._build_robot()
-        self._build_target()
-        self._build_camera()
-        if floor_grid:
-            self._build_floor()
-        if desired_px is not None:
-            self.set_desired(desired_px)
-        if set_view:
-            self.set_view()
-        else:
-            self.scene_offset = np.zeros(3)
-        self.update(0.0, arm.q_home, np.full((self.k, 2), np.nan))
+        self.scene_offset = np.zeros(3)  # world point at meshcat's origin [m] (see set_view)
+        try:
+            self._build_robot()
+            self._build_target()
+            self._build_camera()
+            if floor_grid:
+                self._build_floor()
+            if desired_px is not None:
+                self.set_desired(desired_px)
+            if set_view:
+                self.set_view()
+            self.update(0.0, arm.q_home, np.full((self.k, 2), np.nan))
+        except BaseException:
+            self.close()
+            raise
         if open_browser:
             self._vis.open()
 
@@ -313,7 +328,8 @@ class MeshcatViewer:
         if boxes:
             for i, box in enumerate(boxes):
                 node = tgt["boxes"][str(i)]
-                node.set_object(mg.Box(list(box.size)), mg.MeshLambertMaterial(color=_hex(box.color)))
+                node.set_object(mg.Box(list(box.size)),
+                                mg.MeshLambertMaterial(color=_hex(box.color)))
                 node.set_transform(box.placement.homogeneous)
         else:
             size, placement = _fallback_plate(self.target, self.marker_radius)
@@ -346,7 +362,8 @@ class MeshcatViewer:
                 continue
             e1 = radial / rad
             e2 = np.cross(a, e1)
-            out.append(c + along * a + rad * (np.outer(np.cos(ang), e1) + np.outer(np.sin(ang), e2)))
+            ring = np.outer(np.cos(ang), e1) + np.outer(np.sin(ang), e2)
+            out.append(c + along * a + rad * ring)
         return out
 
     def pixels_to_panel(self, pixels: ArrayLike, dz: float = 0.0) -> FloatArray:
@@ -391,7 +408,8 @@ class MeshcatViewer:
         self._trace_path = f"{ROOT}/camera/panel/traces/live"
 
     def _build_floor(self, cell: float = 0.1) -> None:
-        pts = np.vstack([np.zeros(3), self.target.center, self.arm.camera_pose(self.arm.q_home).translation])
+        home_cam = self.arm.camera_pose(self.arm.q_home).translation
+        pts = np.vstack([np.zeros(3), self.target.center, home_cam])
         lo = np.floor((pts[:, :2].min(axis=0) - 0.4) / cell) * cell
         hi = np.ceil((pts[:, :2].max(axis=0) + 0.4) / cell) * cell
         segs = []
@@ -405,7 +423,7 @@ class MeshcatViewer:
     def set_desired(self, desired_px: ArrayLike) -> None:
         """Show the desired marker pixels (k, 2) [px] as discs on the panel (fixed)."""
         px = as_points(desired_px, 2, "desired_px", allow_nan=False, rows=self.k)
-        self._desired = px
+        self.desired_px = px
         pts = self.pixels_to_panel(px, dz=0.001)
         r = self.point_radius
         # meshcat cylinders run along y: turn them to lie flat on the panel (axis along z).
@@ -499,6 +517,21 @@ class MeshcatViewer:
         self._vis["/Cameras/default/rotated/<object>"].set_property(
             "position", [float(off[0]), float(off[2]), float(-off[1])])
 
+    def set_view_panel(self, back: float = 0.02, above: float = 0.07) -> None:
+        """Aim meshcat's camera at the image panel from beside the arm's camera (at its last
+        drawn pose), to read the panel as the camera image with the target beyond it.
+
+        Args:
+            back: eye distance behind the optical centre, along the optical axis [m].
+            above: eye offset toward the image's "up" (-y) [m]; directly behind the camera
+                the arm's own links usually block the view.
+        """
+        q = self.arm.q_home if self._state is None else self._state.q
+        T = self.arm.camera_pose(q)
+        look = T.act(np.array([0.0, 0.0, self.panel_depth]))
+        eye = T.act(np.array([0.0, -above, -back]))
+        self.set_view(eye_offset=eye - look, look_at=look)
+
     # ----------------------------------------------------------------- per-frame update
     def update(
         self,
@@ -548,6 +581,29 @@ class MeshcatViewer:
             self._next_send = now + self._min_interval - late
         self._send()
         return True
+
+    def simulation_callback(
+        self,
+        world: World,
+        traces: Callable[[ServoOutput], Sequence[ArrayLike] | None] | None = None,
+    ) -> Callable[[int, ServoOutput, FloatArray], None]:
+        """A ``simulate(..., callback=...)`` hook that updates this viewer every tick.
+
+        The callback does not receive the frame's pixels, so the hook shows the world's
+        noiseless projections of the visible markers (it never draws from the world's noise
+        generator: the run is unchanged) and the servo's ``features_px``.
+
+        Args:
+            world: the simulated world of the run.
+            traces: optional ``out -> polylines [px]`` (e.g. sampled fitted ellipses).
+        """
+
+        def callback(i: int, out: ServoOutput, q: FloatArray) -> None:
+            px = world.true_pixels(out.t, q)
+            px[~world.visible(out.t, q)] = np.nan
+            self.update(out.t, q, px, out.features_px, None if traces is None else traces(out))
+
+        return callback
 
     def flush(self) -> bool:
         """Send the latest state if the rate limit held it back. Returns True if it sent."""
@@ -645,7 +701,7 @@ class MeshcatViewer:
         assert rec is not None
         if rec.t0 is None:
             rec.t0 = st.t
-        frame = int(round((st.t - rec.t0) * rec.fps))
+        frame = round((st.t - rec.t0) * rec.fps)
         if frame <= rec.last_frame:
             return
         rec.last_frame = frame
@@ -654,7 +710,8 @@ class MeshcatViewer:
         pin.forwardKinematics(model, data, st.q)
         pin.updateGeometryPlacements(model, data, gm, self._rec_gdata)
         tfs = {path: self._rec_gdata.oMg[i].homogeneous for i, path in enumerate(self._geom_paths)}
-        tfs[f"{ROOT}/camera"] = pin.updateFramePlacement(model, data, self.arm.camera_frame_id).homogeneous
+        cam = pin.updateFramePlacement(model, data, self.arm.camera_frame_id)
+        tfs[f"{ROOT}/camera"] = cam.homogeneous
         tfs[f"{ROOT}/target"] = self.target.pose(st.t).homogeneous
         pts: dict[str, tuple[FloatArray, bool]] = {}
         obs = self.pixels_to_panel(st.observed, dz=-0.001)
@@ -778,7 +835,7 @@ class MeshcatViewer:
 
 def _check_server(zmq_url: str, timeout_ms: int = 3000) -> None:
     """Raise ConnectionError unless a meshcat server answers at ``zmq_url``."""
-    sock = zmq.Context.instance().socket(zmq.REQ)
+    sock: zmq.Socket[bytes] = zmq.Context.instance().socket(zmq.REQ)
     sock.setsockopt(zmq.LINGER, 0)
     sock.setsockopt(zmq.RCVTIMEO, timeout_ms)
     try:
@@ -817,7 +874,8 @@ def _frame(points: FloatArray, back: FloatArray, aspect: float,
     return C, dist
 
 
-def _fallback_plate(target: RigidTarget, margin: float) -> tuple[tuple[float, float, float], FloatArray]:
+def _fallback_plate(target: RigidTarget,
+                    margin: float) -> tuple[tuple[float, float, float], FloatArray]:
     """A thin plate behind the markers for a target without boxes: (size, body <- plate)."""
     m = target.markers
     c = m.mean(axis=0)

@@ -12,7 +12,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-
 FloatArray = NDArray[np.float64]
 
 
@@ -20,6 +19,8 @@ class LawStatus(str, enum.Enum):
     """Whether a law could produce a task this tick, and if not, why."""
 
     OK = "ok"
+    #: The law did not run this frame (bad timestamp or joints).
+    NOT_RUN = "not_run"
     TOO_FEW_MARKERS = "too_few_markers"
     WAITING_FOR_TRACES = "waiting_for_traces"
     STILL_TARGET = "still_target"

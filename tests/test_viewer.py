@@ -1,0 +1,461 @@
+"""MeshcatViewer: scene building, cheap updates, rate limiting, HTML replay, real-browser rendering.
+
+The browser tests drive headless Chromium (``/usr/bin/chromium``; skipped when missing):
+the saved HTML through the plain ``--screenshot`` command line (its ``data:`` fetches hold
+Chromium's virtual time until the scene is parsed), the live viewer through the DevTools
+protocol over tornado's websocket client (already a meshcat dependency): the live scene arrives
+over a websocket, which virtual time does not wait for, so a command-line screenshot of the live
+page shows a half-loaded scene.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import json
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+pytest.importorskip("meshcat")
+umsgpack = pytest.importorskip("umsgpack")
+
+from armservo.scenario import Scenario, make_scenario  # noqa: E402
+from armservo.target import Box, RigidTarget, square_markers  # noqa: E402
+from armservo.viewer import MeshcatViewer, marker_colors  # noqa: E402
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = [
+    "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--no-first-run", "--disable-background-networking", "--disable-component-update",
+    "--disable-sync", "--disable-breakpad", "--window-size=800,600",
+]
+#: Keep a copy of the screenshots here when the folder exists (for a human to look at).
+SHOT_DIR = Path("/tmp/viewer_test_shots")
+
+
+# ---------------------------------------------------------------------------------- helpers
+def satellite() -> RigidTarget:
+    """A satellite mock-up: gold bus, two blue solar panels, the paper's 4 markers in front."""
+    m = square_markers(0.1) + np.array([0.0, 0.0, 0.1])
+    boxes = (
+        Box((0.2, 0.2, 0.2), pin.SE3.Identity(), (0.80, 0.65, 0.25)),
+        Box((0.3, 0.14, 0.01), pin.SE3(np.eye(3), np.array([0.27, 0.0, 0.0])), (0.1, 0.2, 0.6)),
+        Box((0.3, 0.14, 0.01), pin.SE3(np.eye(3), np.array([-0.27, 0.0, 0.0])), (0.1, 0.2, 0.6)),
+    )
+    return RigidTarget(m, np.tile([0.0, 0.0, 1.0], (4, 1)), boxes=boxes, name="satellite")
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return make_scenario("panda", rate=0.5)
+
+
+@pytest.fixture(scope="module")
+def sat_scenario() -> Scenario:
+    return make_scenario("panda", rate=0.5, target=satellite())
+
+
+def frames(s: Scenario, n: int, traces_every: int = 5):
+    """(t, q, observed, features, traces) for n frames of the camera moving from the start to
+    the desired posture, rendered by the world (truth), with each marker's orbit projected as its
+    trace."""
+    world = s.world()
+    orbits = [np.vstack([c, c[:1]]) for c in _orbits(s)]
+    for i in range(n):
+        t = i / 30.0
+        a = min(1.0, i / max(n - 1, 1))
+        q = (1 - a) * s.q_start + a * s.q_desired
+        obs = world.observe(t, q)
+        feat = world.true_pixels(t, q) + 2.0
+        traces = None
+        if i % traces_every == 0:
+            T = s.arm.camera_pose(q)
+            traces = [s.camera.project((c - T.translation) @ T.rotation) for c in orbits]
+        yield t, q, obs, feat, traces
+
+
+def _orbits(s: Scenario, n: int = 64) -> list[np.ndarray]:
+    a, c = s.target.axis, s.target.center
+    out = []
+    for p in s.target.markers_world(0.0):
+        r = p - c
+        along = r @ a
+        radial = r - along * a
+        e1 = radial / np.linalg.norm(radial)
+        e2 = np.cross(a, e1)
+        th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+        out.append(c + along * a + np.linalg.norm(radial) * (np.outer(np.cos(th), e1)
+                                                             + np.outer(np.sin(th), e2)))
+    return out
+
+
+def decode_commands(html: str) -> list[dict]:
+    """The meshcat commands embedded in a static HTML file (base64 msgpack blobs)."""
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def read_png(path: Path) -> np.ndarray:
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(str(path))
+    if img.dtype != np.uint8:
+        img = (img * 255).round().astype(np.uint8)
+    return img[..., :3].astype(int)
+
+
+def foreground(img: np.ndarray) -> np.ndarray:
+    """Mask of pixels that are not meshcat's background (a vertical gradient: one colour per
+    row, the row's most common colour). The "Open Controls" bar (top rows) is excluded."""
+    mask = np.zeros(img.shape[:2], dtype=bool)
+    for y in range(25, img.shape[0]):
+        row = img[y]
+        q = row // 8
+        keys, counts = np.unique(q[:, 0] * 1024 + q[:, 1] * 32 + q[:, 2], return_counts=True)
+        k = keys[np.argmax(counts)]
+        bg = np.array([k // 1024, (k // 32) % 32, k % 32]) * 8 + 4
+        mask[y] = np.abs(row - bg).sum(axis=1) > 40
+    return mask
+
+
+def check_scene_pixels(img: np.ndarray, name: str) -> dict[str, float]:
+    """Assert that a screenshot shows the arm (white/grey meshes) and the satellite (gold bus,
+    blue panels) rather than a blank or uniform scene."""
+    fg = foreground(img)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    whiteish = fg & (img.min(axis=2) > 150) & (img.max(axis=2) - img.min(axis=2) < 40)
+    gold = fg & (r > 120) & (r - b > 60) & (g - b > 30)
+    colours = len(np.unique((img[fg] // 32) @ [64, 8, 1]))
+    stats = {"foreground": fg.mean(), "robot": whiteish.mean(), "gold": gold.mean(),
+             "colours": float(colours)}
+    assert stats["foreground"] > 0.05, f"{name}: scene looks blank {stats}"
+    assert stats["robot"] > 0.01, f"{name}: no arm (white meshes) visible {stats}"
+    assert stats["gold"] > 0.001, f"{name}: no satellite bus visible {stats}"
+    assert colours >= 12, f"{name}: too few colours, a uniform scene? {stats}"
+    return stats
+
+
+def keep(path: Path) -> None:
+    if SHOT_DIR.is_dir():
+        shutil.copy(path, SHOT_DIR / path.name)
+
+
+def need_chromium() -> None:
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)")
+
+
+def cli_screenshot(url: str, out: Path, budget_ms: int, user_dir: Path) -> Path:
+    """Plain `chromium --headless --screenshot` after `budget_ms` of virtual time."""
+    shutil.rmtree(user_dir, ignore_errors=True)
+    subprocess.run([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={user_dir}",
+                    f"--screenshot={out}", f"--virtual-time-budget={budget_ms}", url],
+                   capture_output=True, timeout=180, check=False)
+    assert out.exists(), f"chromium wrote no screenshot of {url}"
+    return out
+
+
+class DevToolsBrowser:
+    """Headless Chromium driven over the DevTools protocol (enough to load, wait, screenshot)."""
+
+    COUNT_MESHES = ("(() => { if (typeof viewer === 'undefined') return -1; let n = 0;"
+                    " viewer.scene.traverse(o => { if (o.isMesh) n++; }); return n; })()")
+
+    def __init__(self, width: int = 800, height: int = 600) -> None:
+        from tornado.websocket import websocket_connect
+
+        self.dir = Path(tempfile.mkdtemp(prefix="armservo_chromium_"))
+        self.proc = subprocess.Popen(
+            [str(CHROMIUM), *CHROMIUM_FLAGS, "--remote-debugging-port=0",
+             f"--user-data-dir={self.dir}", "about:blank"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self.loop = asyncio.new_event_loop()
+        self.ws = None
+        try:
+            port_file = self.dir / "DevToolsActivePort"
+            deadline = time.time() + 30
+            while not (port_file.exists() and len(port_file.read_text().split()) >= 2):
+                if time.time() > deadline or self.proc.poll() is not None:
+                    raise RuntimeError("chromium did not open its DevTools port")
+                time.sleep(0.05)
+            port = port_file.read_text().split()[0]
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
+                pages = json.load(r)
+            ws_url = next(p for p in pages if p["type"] == "page")["webSocketDebuggerUrl"]
+
+            async def connect():
+                return await websocket_connect(ws_url, max_message_size=1 << 28)
+
+            self.ws = self.loop.run_until_complete(asyncio.wait_for(connect(), 10))
+            self.next_id = 0
+            self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
+                      deviceScaleFactor=1, mobile=False)
+        except BaseException:
+            self.close()
+            raise
+
+    def call(self, method: str, timeout: float = 30.0, **params):
+        async def go():
+            self.next_id += 1
+            my = self.next_id
+            await self.ws.write_message(json.dumps({"id": my, "method": method,
+                                                    "params": params}))
+            while True:
+                msg = await self.ws.read_message()
+                if msg is None:
+                    raise RuntimeError("DevTools connection closed")
+                data = json.loads(msg)
+                if data.get("id") == my:
+                    if "error" in data:
+                        raise RuntimeError(f"{method}: {data['error']}")
+                    return data.get("result", {})
+
+        return self.loop.run_until_complete(asyncio.wait_for(go(), timeout))
+
+    def evaluate(self, expression: str):
+        return self.call("Runtime.evaluate", expression=expression,
+                         returnByValue=True).get("result", {}).get("value")
+
+    def load_scene(self, url: str, min_meshes: int, timeout: float = 90.0,
+                   settle: float = 1.5) -> int:
+        """Open url and wait until the meshcat scene holds >= min_meshes meshes, stably."""
+        self.call("Page.navigate", url=url)
+        t0 = time.time()
+        last, since = None, time.time()
+        while time.time() - t0 < timeout:
+            n = self.evaluate(self.COUNT_MESHES)
+            if n != last:
+                last, since = n, time.time()
+            elif n is not None and n >= min_meshes and time.time() - since > settle:
+                return int(n)
+            time.sleep(0.1)
+        raise TimeoutError(f"scene not loaded after {timeout} s ({last} meshes)")
+
+    def screenshot(self, path: Path) -> Path:
+        data = self.call("Page.captureScreenshot", format="png")["data"]
+        path.write_bytes(base64.b64decode(data))
+        return path
+
+    def close(self) -> None:
+        if self.ws is not None:
+            self.ws.close()
+        self.loop.close()
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=10)
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------------- unit tests
+@pytest.fixture(scope="module")
+def viewer(scenario: Scenario):
+    v = MeshcatViewer(scenario.arm, scenario.camera, scenario.target,
+                      desired_px=scenario.desired_pixels)
+    yield v
+    v.close()
+
+
+def test_pixels_map_to_the_panel_through_the_intrinsics(viewer: MeshcatViewer) -> None:
+    cam, d = viewer.camera, viewer.panel_depth
+    P = viewer.pixels_to_panel([[cam.cx, cam.cy], [0.0, 0.0], [np.nan, np.nan]])
+    np.testing.assert_allclose(P[0], [0.0, 0.0, d])
+    np.testing.assert_allclose(P[1], [-d * cam.cx / cam.fx, -d * cam.cy / cam.fy, d])
+    assert np.all(np.isnan(P[2, :2]))
+    # Projecting a panel point gives its pixel back.
+    np.testing.assert_allclose(cam.project(P[:2]), [[cam.cx, cam.cy], [0.0, 0.0]], atol=1e-9)
+
+
+def test_orbits_are_circles_about_the_spin_axis(viewer: MeshcatViewer) -> None:
+    tgt = viewer.target
+    for i, circle in enumerate(viewer.orbits(32)):
+        r = circle - tgt.center
+        along = r @ tgt.axis
+        radial = np.linalg.norm(r - np.outer(along, tgt.axis), axis=1)
+        p0 = tgt.markers_world(0.0)[i] - tgt.center
+        np.testing.assert_allclose(along, p0 @ tgt.axis, atol=1e-12)
+        np.testing.assert_allclose(radial, np.linalg.norm(p0 - (p0 @ tgt.axis) * tgt.axis))
+        # The marker's true motion stays on its circle.
+        for t in (0.3, 1.7, 4.0):
+            p = tgt.markers_world(t)[i]
+            assert np.min(np.linalg.norm(circle - p, axis=1)) < 2 * np.pi * radial[0] / 32
+
+
+def test_marker_colours_are_distinct() -> None:
+    cols = marker_colors(12)
+    assert len(set(cols)) == 12
+
+
+def test_update_validates_its_inputs(viewer: MeshcatViewer, scenario: Scenario) -> None:
+    q = scenario.q_start
+    with pytest.raises(ValueError, match="observed_px"):
+        viewer.update(0.0, q, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="q"):
+        viewer.update(0.0, q[:-1], np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="features_px"):
+        viewer.update(0.0, q, np.zeros((4, 2)), np.zeros((4, 3)))
+
+
+def test_update_cost_is_bounded_and_rate_limit_skips(viewer: MeshcatViewer,
+                                                      scenario: Scenario) -> None:
+    data = list(frames(scenario, 60))
+    viewer.rate_limit_hz = None
+    cost = []
+    for t, q, obs, feat, tr in data:
+        t0 = time.perf_counter()
+        assert viewer.update(t, q, obs, feat, tr) is True
+        cost.append(time.perf_counter() - t0)
+    # ~20 zmq round trips of ~0.2 ms each: generous bound for loaded CI machines.
+    assert np.median(cost) < 0.05, f"median update {1e3 * np.median(cost):.1f} ms"
+
+    viewer.rate_limit_hz = 2.0
+    try:
+        sent, cost = [], []
+        for t, q, obs, feat, tr in data:
+            t0 = time.perf_counter()
+            sent.append(viewer.update(t, q, obs, feat, tr))
+            cost.append(time.perf_counter() - t0)
+        assert sum(sent) <= 2, "the rate limit let too many frames through"
+        held = [c for c, s in zip(cost, sent, strict=True) if not s]
+        assert np.median(held) < 1e-3, f"a held-back update costs {1e3 * np.median(held):.2f} ms"
+        assert viewer.flush() is True  # the last state was pending
+        assert viewer.flush() is False  # nothing left
+    finally:
+        viewer.rate_limit_hz = None
+
+
+def test_second_viewer_attaches_to_a_running_server(viewer: MeshcatViewer,
+                                                     scenario: Scenario) -> None:
+    other = MeshcatViewer(scenario.arm, scenario.camera, scenario.target,
+                          zmq_url=viewer.zmq_url, set_view=False)
+    try:
+        assert other.url == viewer.url
+        t, q, obs, feat, _ = next(frames(scenario, 1))
+        assert other.update(t, q, obs, feat)
+    finally:
+        other.close()  # does not stop the server it did not start
+    assert viewer.update(0.0, scenario.q_start, np.full((4, 2), np.nan))
+
+
+def test_attaching_to_no_server_fails_fast(scenario: Scenario) -> None:
+    t0 = time.time()
+    with pytest.raises(ConnectionError, match="no meshcat server"):
+        MeshcatViewer(scenario.arm, scenario.camera, scenario.target,
+                      zmq_url="tcp://127.0.0.1:5999")
+    assert time.time() - t0 < 10
+
+
+def test_panda_viewer_records_and_saves_self_contained_html(tmp_path: Path,
+                                                            scenario: Scenario) -> None:
+    with MeshcatViewer(scenario.arm, scenario.camera, scenario.target,
+                       desired_px=scenario.desired_pixels) as v:
+        assert v.url.startswith("http://127.0.0.1:")
+        v.record(fps=30.0)
+        for t, q, obs, feat, tr in frames(scenario, 30):
+            assert v.update(t, q, obs, feat, tr)
+        assert v.recorded_frames == 30
+        out = v.save_html(tmp_path / "replay.html")
+        # The live viewer keeps working after the save.
+        assert v.update(1.0, scenario.q_desired, np.full((4, 2), np.nan))
+    html = out.read_text(encoding="utf-8")
+    # meshcat's JavaScript (~0.85 MB) and the Panda's meshes (~11 MB of Collada) are embedded.
+    assert out.stat().st_size > 5_000_000
+    assert "new MeshCat.Viewer" in html and "viewer.connect()" not in html
+    cmds = decode_commands(html)
+    paths = {c.get("path", "") for c in cmds}
+    robot = [p for p in paths if p.startswith("/meshcat/armservo/robot/visuals/")]
+    assert len(robot) >= len(scenario.arm.visual_model().geometryObjects)
+    for p in ("/meshcat/armservo/target/boxes/plate", "/meshcat/armservo/target/markers/3",
+              "/meshcat/armservo/orbits/0", "/meshcat/armservo/camera/frustum",
+              "/meshcat/armservo/camera/panel/observed/0",
+              "/meshcat/armservo/camera/panel/desired/3",
+              "/meshcat/armservo/camera/panel/traces/replay/0"):
+        assert p in paths, p
+    anims = [c for c in cmds if c["type"] == "set_animation"]
+    assert len(anims) == 1
+    tracks = {a["path"]: a["clip"] for a in anims[0]["animations"]}
+    assert anims[0]["options"]["play"] is True
+    clip = tracks["/meshcat/armservo/target"]
+    assert clip["fps"] == 30.0
+    pos = next(tr for tr in clip["tracks"] if tr["name"] == ".position")
+    assert len(pos["keys"]) == 30
+    quat = next(tr for tr in clip["tracks"] if tr["name"] == ".quaternion")
+    assert quat["keys"][0]["value"] != quat["keys"][-1]["value"], "the target does not spin"
+    assert "/meshcat/armservo/camera" in tracks
+    assert any(p.startswith("/meshcat/armservo/robot/visuals/") for p in tracks)
+
+
+# ---------------------------------------------------------------------------------- browser
+def test_live_viewer_renders_in_chromium(tmp_path: Path, sat_scenario: Scenario) -> None:
+    need_chromium()
+    s = sat_scenario
+    v = MeshcatViewer(s.arm, s.camera, s.target, desired_px=s.desired_pixels,
+                      rate_limit_hz=30.0)
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def loop() -> None:
+        try:
+            while not stop.is_set():
+                for t, q, obs, feat, tr in frames(s, 600):
+                    if stop.is_set():
+                        return
+                    v.update(t, q, obs, feat, tr)
+                    time.sleep(1 / 60)
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    browser = None
+    thread.start()
+    try:
+        browser = DevToolsBrowser()
+        n_meshes = browser.load_scene(v.url, min_meshes=len(s.target.boxes) + 10)
+        a = browser.screenshot(tmp_path / "live_a.png")
+        time.sleep(0.6)
+        b = browser.screenshot(tmp_path / "live_b.png")
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+        if browser is not None:
+            browser.close()
+        v.close()
+    assert not errors, errors
+    assert n_meshes > 10
+    keep(a)
+    keep(b)
+    ia, ib = read_png(a), read_png(b)
+    assert ia.shape[:2] == (600, 800)
+    check_scene_pixels(ia, "live_a")
+    changed = (np.abs(ia - ib).sum(axis=2) > 30).mean()
+    assert changed > 0.002, f"two live screenshots 0.6 s apart barely differ ({changed:.4f})"
+
+
+def test_saved_html_renders_from_file_url(tmp_path: Path, sat_scenario: Scenario) -> None:
+    need_chromium()
+    s = sat_scenario
+    with MeshcatViewer(s.arm, s.camera, s.target, desired_px=s.desired_pixels) as v:
+        v.record()
+        for t, q, obs, feat, tr in frames(s, 240):
+            v.update(t, q, obs, feat, tr)
+        html = v.save_html(tmp_path / "replay.html")
+    url = html.resolve().as_uri()
+    a = cli_screenshot(url, tmp_path / "file_a.png", 2000, tmp_path / "chromium_a")
+    b = cli_screenshot(url, tmp_path / "file_b.png", 6000, tmp_path / "chromium_b")
+    keep(a)
+    keep(b)
+    ia, ib = read_png(a), read_png(b)
+    check_scene_pixels(ia, "file_a")
+    check_scene_pixels(ib, "file_b")
+    # The replay plays: 4 s later the satellite has turned 2 rad and the arm has moved.
+    changed = (np.abs(ia - ib).sum(axis=2) > 30).mean()
+    assert changed > 0.005, f"the replay does not move ({changed:.4f})"
