@@ -60,9 +60,18 @@ class Scenario:
         return VisualServo(self.arm, self.camera, self.desired_pixels, **kw)
 
     def run(self, duration: float, noise_px: float = 0.0, seed: int = 0,
+            world_options: dict[str, Any] | None = None,
             **servo_kw: Any) -> tuple[SimulationLog, Metrics]:
-        """Closed-loop run and its metrics."""
-        log = simulate(self.servo(**servo_kw), self.world(noise_px, seed), self.q_start, duration)
+        """Closed-loop run from ``q_start`` and its metrics.
+
+        Args:
+            duration: simulated time [s].
+            noise_px, seed: pixel noise of the world.
+            world_options: more :class:`~armservo.simulation.World` options (``blackouts``...).
+            servo_kw: :class:`~armservo.servo.VisualServo` options (``law``, ``mode``...).
+        """
+        world = self.world(noise_px, seed, **(world_options or {}))
+        log = simulate(self.servo(**servo_kw), world, self.q_start, duration)
         return log, evaluate(log, self.arm, self.desired_pose, self.target)
 
     @property

@@ -128,7 +128,7 @@ class VisualServo:
         *,
         mode: str = "continuous",
         observe_frames: int = 30,
-        move_frames: int = 15,
+        move_frames: int = 30,
         gain: float = 1.5,
         damping: float = 1e-6,
         posture_weight: float = 1.0,

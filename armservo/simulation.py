@@ -7,7 +7,7 @@ pose with image bounds, face occlusion and optional Gaussian pixel noise, and in
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,12 +32,19 @@ class World:
         facing_cos: a marker is visible when the cosine between its face normal and the
             direction to the camera exceeds this.
         margin_px: markers closer than this to the image border are not detected [px].
+        blackouts: time intervals ``[t0, t1)`` [s] during which no marker is detected (an
+            occluder, sun glare, a tracker failure).
     """
 
     def __init__(self, arm: Arm, camera: Camera, target: RigidTarget, noise_px: float = 0.0,
-                 seed: int = 0, facing_cos: float = 0.1, margin_px: float = 0.0) -> None:
+                 seed: int = 0, facing_cos: float = 0.1, margin_px: float = 0.0,
+                 blackouts: Sequence[tuple[float, float]] = ()) -> None:
         if noise_px < 0 or not np.isfinite(noise_px):
             raise ValueError(f"noise_px must be finite and >= 0, got {noise_px}")
+        for b in blackouts:
+            if len(b) != 2 or not b[0] <= b[1]:
+                raise ValueError(f"blackouts must be (t0, t1) pairs with t0 <= t1, got {b!r}")
+        self.blackouts = tuple((float(a), float(b)) for a, b in blackouts)
         self.arm, self.camera, self.target = arm, camera, target
         self.noise_px = float(noise_px)
         self.rng = np.random.default_rng(seed)
@@ -55,6 +62,8 @@ class World:
         P = self.target.markers_world(t)
         px = self.camera.project((P - T.translation) @ T.rotation)
         ok = self.camera.in_image(px, self.margin_px)
+        if any(a <= t < b for a, b in self.blackouts):
+            ok[:] = False
         n = self.target.normals_world(t)
         if n is not None:
             to_cam = T.translation - P

@@ -212,6 +212,7 @@ class TraceEstimator:
         self.buffer = TraceBuffer(self.k, max(2, int(math.ceil(max_window_s * self.fps))))
         self.depth_from_fit = bool(depth_from_fit)
         self._omega: float | None = None
+        self._omega_hint: float | None = None
         self._fit_prev: TrajectoryFit | None = None
         self._ref_phase: float | None = None
 
@@ -219,13 +220,18 @@ class TraceEstimator:
         """Forget all samples and the rate estimate."""
         self.buffer.clear()
         self._omega = None
+        self._omega_hint = None
         self._fit_prev = None
         self._ref_phase = None
 
     def clear_samples(self) -> None:
-        """Forget the samples but keep the rate estimate as a warm start."""
+        """Forget the samples; the rate estimate becomes a mere hint for the next search, so the
+        new window must again span ``min_revolutions`` before ω is trusted."""
         self.buffer.clear()
         self._fit_prev = None
+        if self._omega is not None:
+            self._omega_hint = self._omega
+        self._omega = None
 
     def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
         """Record one frame (normalised points, NaN rows unseen)."""
@@ -299,7 +305,8 @@ class TraceEstimator:
             # circular motion; the harmonic one biases ω by several % under perspective.
             self._since_global += 1
             local = self._omega is not None and self._since_global < self.global_every
-            est = estimate_omega(t, xy, self.omega_min, self.omega_max, self._omega,
+            est = estimate_omega(t, xy, self.omega_min, self.omega_max,
+                                 self._omega if self._omega is not None else self._omega_hint,
                                  model=self.model, still_tol=self.still_tol,
                                  min_coverage=self.min_coverage, local_only=local)
             if not local:

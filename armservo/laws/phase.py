@@ -51,6 +51,36 @@ def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
     return tau % (2 * np.pi)
 
 
+def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | np.ndarray,
+               grid: int = 72) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The phase-aligned task of m markers.
+
+    Args:
+        predict, tangent: callables phase (p,) -> (m, p, 2), the trajectory models and d/dτ.
+        desired: (m, 2) desired normalised points.
+        depth: depth estimate(s) [m], scalar or (m,).
+        grid: phase grid of the τ* search.
+
+    Returns:
+        ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
+    """
+    tau = align_phase(predict, tangent, desired, grid)
+    x_hat = predict(np.array([tau]))[:, 0, :]
+    t_vec = tangent(np.array([tau]))[:, 0, :].ravel()
+    e = (x_hat - desired).ravel()
+    L = point_interaction(x_hat, depth)
+    nt = float(np.linalg.norm(t_vec))
+    if nt > 1e-12:
+        t_hat = t_vec / nt
+        L = L - np.outer(t_hat, t_hat @ L)
+        # The projection leaves one weak direction, the orbit about the spin axis. It is
+        # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
+        # would turn fit noise into large motions along the orbit. Make the symmetry exact.
+        U, S, Vt = np.linalg.svd(L, full_matrices=False)
+        L = L - S[-1] * np.outer(U[:, -1], Vt[-1])
+    return tau, x_hat, e, L
+
+
 class PhaseLaw(TrajectoryLaw):
     """Phase-aligned trajectory error (see module docstring).
 
@@ -77,20 +107,7 @@ class PhaseLaw(TrajectoryLaw):
         def tangent(tau: np.ndarray) -> np.ndarray:
             return fit.tangent(tau)[v]
 
-        tau = align_phase(predict, tangent, s_star, self.grid)
-        x_hat = predict(np.array([tau]))[:, 0, :]
-        t_vec = tangent(np.array([tau]))[:, 0, :].ravel()
-        e = (x_hat - s_star).ravel()
-        L = point_interaction(x_hat, inp.depth)
-        nt = float(np.linalg.norm(t_vec))
-        if nt > 1e-12:
-            t_hat = t_vec / nt
-            L = L - np.outer(t_hat, t_hat @ L)
-            # The projection leaves one weak direction, the orbit about the spin axis. It is
-            # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
-            # would turn fit noise into large motions along the orbit. Make the symmetry exact.
-            U, S, Vt = np.linalg.svd(L, full_matrices=False)
-            L = L - S[-1] * np.outer(U[:, -1], Vt[-1])
+        tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid)
         k = inp.xy.shape[0]
         features = np.full((k, 2), np.nan)
         features[v] = x_hat

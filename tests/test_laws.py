@@ -1,0 +1,135 @@
+"""Error laws: registry, the phase-aligned task against finite differences of the true projected
+geometry, and the symmetry it leaves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from armservo.interaction import point_interaction
+from armservo.laws import LAWS, ClassicLaw, LawInput, LawStatus, make_law
+from armservo.laws.phase import align_phase, phase_task
+
+# A rigid body of 4 markers spinning about an oblique axis through c, seen by a camera at the
+# origin (camera frame = world frame at the nominal pose).
+AXIS = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+CENTRE = np.array([0.03, -0.02, 0.55])
+BODY = np.array([[0.08, 0.0, 0.1], [0.0, 0.08, 0.1], [-0.08, 0.0, 0.1], [0.0, -0.06, 0.12]])
+
+
+def markers_at(phase: np.ndarray) -> np.ndarray:
+    """(m, p, 3) world positions of the markers at spin phases (p,)."""
+    R = np.array([pin.exp3(AXIS * ph) for ph in phase])  # (p, 3, 3)
+    return CENTRE + np.einsum("pij,mj->mpi", R, BODY)
+
+
+def true_models(pose: pin.SE3):  # noqa: ANN201 - two small closures
+    """Exact trajectory models x̂(τ) and dx̂/dτ of the markers seen from ``pose``."""
+
+    def predict(tau: np.ndarray) -> np.ndarray:
+        X = (markers_at(np.atleast_1d(tau)) - pose.translation) @ pose.rotation
+        return X[..., :2] / X[..., 2:3]
+
+    def tangent(tau: np.ndarray, h: float = 1e-6) -> np.ndarray:
+        tau = np.atleast_1d(tau)
+        return (predict(tau + h) - predict(tau - h)) / (2 * h)
+
+    return predict, tangent
+
+
+def depths(pose: pin.SE3, tau: float) -> np.ndarray:
+    X = (markers_at(np.array([tau]))[:, 0] - pose.translation) @ pose.rotation
+    return X[:, 2]
+
+
+def phase_error(pose: pin.SE3, desired: np.ndarray) -> np.ndarray:
+    predict, tangent = true_models(pose)
+    return phase_task(predict, tangent, desired, 0.5, grid=360)[2]
+
+
+@pytest.fixture(scope="module")
+def desired() -> np.ndarray:
+    predict, _ = true_models(pin.SE3.Identity())
+    rng = np.random.default_rng(0)
+    return predict(np.array([1.1]))[:, 0, :] + rng.normal(scale=1e-5, size=(4, 2))
+
+
+def test_align_phase_finds_the_known_phase() -> None:
+    predict, tangent = true_models(pin.SE3.Identity())
+    for tau0 in (0.0, 1.0, 3.0, 5.9):
+        s_star = predict(np.array([tau0]))[:, 0, :]
+        tau = align_phase(predict, tangent, s_star, grid=72)
+        assert abs((tau - tau0 + math.pi) % (2 * math.pi) - math.pi) < 1e-8
+
+
+def test_phase_interaction_matrix_matches_finite_differences(desired: np.ndarray) -> None:
+    """With the true depths, L = (I - t̂t̂ᵀ) L_points(x̂(τ*), Z) is the Jacobian of the
+    phase-aligned error w.r.t. the camera twist (τ* re-optimised at every perturbed pose).
+    Exact at zero residual (envelope theorem); the 1e-5 residual here leaves ~1e-5 relative."""
+    pose = pin.SE3.Identity()
+    predict, tangent = true_models(pose)
+    tau, x_hat, e, _ = phase_task(predict, tangent, desired, 0.5, grid=360)
+    _, _, _, L = phase_task(predict, tangent, desired, depths(pose, tau), grid=360)
+    eps = 1e-6
+    for i in range(6):
+        xi = np.zeros(6)
+        xi[i] = eps
+        ep = phase_error(pose * pin.exp6(xi), desired)
+        em = phase_error(pose * pin.exp6(-xi), desired)
+        fd = (ep - em) / (2 * eps)
+        np.testing.assert_allclose(L[:, i], fd, atol=1e-4 * max(1.0, np.abs(fd).max()))
+
+
+def test_phase_matrix_null_space_is_the_orbit_about_the_spin_axis(desired: np.ndarray) -> None:
+    pose = pin.SE3.Identity()
+    predict, tangent = true_models(pose)
+    tau = phase_task(predict, tangent, desired, 0.5)[0]
+    _, _, _, L = phase_task(predict, tangent, desired, depths(pose, tau))
+    # camera twist of a rotation about the spin axis through the centre, in the camera frame
+    v_orbit = np.concatenate([np.cross(CENTRE, AXIS), AXIS])  # v = -w x c = c x w
+    assert np.linalg.norm(L @ v_orbit) < 1e-6 * np.linalg.norm(L) * np.linalg.norm(v_orbit)
+    # and it is the only one: rank 5
+    S = np.linalg.svd(L, compute_uv=False)
+    assert S[4] > 1e-3 * S[0] and S[5] < 1e-8 * S[0]
+
+
+def test_phase_matrix_with_a_depth_estimate_keeps_the_symmetry_exact(desired: np.ndarray) -> None:
+    predict, tangent = true_models(pin.SE3.Identity())
+    _, _, _, L = phase_task(predict, tangent, desired, 0.4)  # wrong depth on purpose
+    S = np.linalg.svd(L, compute_uv=False)
+    assert S[5] < 1e-12 * S[0] and S[4] > 1e-3 * S[0]
+
+
+def test_point_matrix_known_answer() -> None:
+    L = point_interaction(np.array([[0.1, -0.2]]), 0.5)
+    np.testing.assert_allclose(L, [[-2.0, 0, 0.2, -0.02, -1.01, -0.2],
+                                   [0, -2.0, -0.4, 1.04, 0.02, -0.1]])
+
+
+def test_law_registry_and_errors() -> None:
+    assert set(LAWS) == {"classic", "paper", "on_ellipse", "phase"}
+    for name in LAWS:
+        assert make_law(name).name == name
+    with pytest.raises(ValueError, match="known laws: classic, on_ellipse, paper, phase"):
+        make_law("ellipse")
+    with pytest.raises(ValueError, match="interaction"):
+        ClassicLaw(interaction="bogus")
+    law = make_law("phase")
+    with pytest.raises(RuntimeError, match="setup"):
+        law.compute(LawInput(0.0, np.zeros((4, 2)), np.zeros((4, 2)), 0.4, pin.SE3.Identity(),
+                             np.zeros(7)))
+
+
+def test_classic_law_error_and_hidden_markers() -> None:
+    law = ClassicLaw()
+    xy = np.array([[0.1, 0.0], [0.0, 0.1], [np.nan, np.nan], [-0.1, 0.0]])
+    des = np.zeros((4, 2))
+    out = law.compute(LawInput(0.0, xy, des, 0.4, pin.SE3.Identity(), np.zeros(7)))
+    assert out.status is LawStatus.OK and out.error.shape == (6,) and out.L.shape == (6, 6)
+    np.testing.assert_allclose(out.error, xy[[0, 1, 3]].ravel())
+    xy[1] = np.nan
+    out = law.compute(LawInput(0.0, xy, des, 0.4, pin.SE3.Identity(), np.zeros(7)))
+    assert out.status is LawStatus.TOO_FEW_MARKERS and not out.active

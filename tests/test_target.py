@@ -1,0 +1,109 @@
+"""Targets and the world simulation: spin kinematics, the satellite mock-up, visibility."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from armservo import Arm, Camera
+from armservo.scenario import make_scenario
+from armservo.simulation import World
+from armservo.target import LAYOUTS, RigidTarget, satellite_mockup, square_markers
+
+
+def test_spin_moves_markers_on_circles_about_the_axis() -> None:
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    tgt = RigidTarget(square_markers(), placement=pin.SE3(np.eye(3), np.array([1.0, 0.0, 0.5])),
+                      axis=axis, rate=0.7, phase0=0.3)
+    c = tgt.center
+    P0 = tgt.markers_world(0.0)
+    for t in (0.5, 2.0, 7.3):
+        P = tgt.markers_world(t)
+        # distance to the axis and the coordinate along it are preserved
+        np.testing.assert_allclose((P - c) @ axis, (P0 - c) @ axis, atol=1e-12)
+        r0 = np.linalg.norm(np.cross(P0 - c, axis), axis=1)
+        np.testing.assert_allclose(np.linalg.norm(np.cross(P - c, axis), axis=1), r0, atol=1e-12)
+    # one period brings every marker back
+    np.testing.assert_allclose(tgt.markers_world(2 * math.pi / 0.7), P0, atol=1e-12)
+    # the rotation angle between t=0 and t=1 is the rate
+    R = tgt.pose(1.0).rotation @ tgt.pose(0.0).rotation.T
+    assert math.isclose(np.linalg.norm(pin.log3(R)), 0.7, rel_tol=1e-9)
+
+
+def test_still_target_does_not_move() -> None:
+    tgt = RigidTarget(square_markers(), rate=0.0)
+    np.testing.assert_array_equal(tgt.markers_world(0.0), tgt.markers_world(12.3))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(markers=np.zeros((0, 3))), dict(markers=np.zeros((4, 2))),
+     dict(markers=np.full((4, 3), np.nan)), dict(axis=np.zeros(3)),
+     dict(normals=np.zeros((4, 3))), dict(rate=math.inf)],
+)
+def test_bad_targets_raise(kwargs: dict) -> None:
+    base = dict(markers=square_markers())
+    base.update(kwargs)
+    with pytest.raises(ValueError):
+        RigidTarget(**base)
+
+
+def test_satellite_mockup_geometry() -> None:
+    sat = satellite_mockup()
+    assert sat.k == 4 and len(sat.boxes) >= 3  # bus and two panels at least
+    # markers on the front face, normals out of it
+    assert np.allclose(sat.markers[:, 2], 0.1) and np.allclose(sat.normals, [0, 0, 1])
+    for layout in LAYOUTS:
+        assert satellite_mockup(layout).k == len(LAYOUTS[layout])
+    with pytest.raises(ValueError, match="square"):
+        satellite_mockup("nope")
+
+
+def test_visibility_follows_the_face_and_the_image() -> None:
+    sc = make_scenario("panda", target=satellite_mockup(), rate=0.5, axis_camera=(1, 0, 0))
+    world = sc.world()
+    q = sc.q_desired
+    assert world.visible(0.0, q).all()
+    half_turn = math.pi / 0.5
+    # the marked face points away after half a turn about an axis in its plane
+    assert not world.visible(half_turn, q).any()
+    px = world.observe(half_turn, q)
+    assert np.isnan(px).all()
+    # blackouts hide everything
+    w2 = sc.world(blackouts=[(0.2, 0.4)])
+    assert w2.visible(0.1, q).all() and not w2.visible(0.3, q).any() and w2.visible(0.4, q).all()
+    with pytest.raises(ValueError):
+        sc.world(blackouts=[(3.0, 1.0)])
+
+
+def test_world_noise_is_seeded_and_gaussian() -> None:
+    sc = make_scenario("panda")
+    a = sc.world(noise_px=0.5, seed=3).observe(0.0, sc.q_desired)
+    b = sc.world(noise_px=0.5, seed=3).observe(0.0, sc.q_desired)
+    np.testing.assert_array_equal(a, b)
+    w = sc.world(noise_px=0.5, seed=4)
+    err = np.array([w.observe(0.0, sc.q_desired) - sc.desired_pixels for _ in range(400)])
+    assert abs(err.std() - 0.5) < 0.03 and abs(err.mean()) < 0.03
+    with pytest.raises(ValueError):
+        sc.world(noise_px=-1.0)
+
+
+def test_desired_pixels_are_the_phase_zero_view() -> None:
+    sc = make_scenario("ur5", target=satellite_mockup(), rate=0.5, standoff=0.35)
+    w = World(sc.arm, sc.camera, sc.target)
+    np.testing.assert_allclose(w.true_pixels(0.0, sc.q_desired), sc.desired_pixels)
+    depth = w.markers_camera(0.0, sc.q_desired)[:, 2]
+    np.testing.assert_allclose(depth, 0.35, atol=1e-9)
+
+
+def test_scenario_start_offsets_are_in_range() -> None:
+    arm = Arm.from_robot("panda")
+    for seed in range(3):
+        sc = make_scenario(arm, camera=Camera(), target=satellite_mockup(), rate=0.5, seed=seed,
+                           offset_m=(0.15, 0.25), offset_deg=(20, 45))
+        d, a = sc.start_offset
+        assert 0.15 <= d <= 0.25 and 20 <= a <= 45
+        assert sc.world().visible(0.0, sc.q_start).all()

@@ -1,0 +1,143 @@
+"""Feature traces: ring buffer, ego-motion compensation, trace trust and the ω estimate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from armservo.traces import TraceBuffer, TraceEstimator, TraceStatus
+
+FPS = 30.0
+
+
+def project(P_world: np.ndarray, pose: pin.SE3) -> np.ndarray:
+    """Normalised image of world points seen from camera pose (world <- camera)."""
+    X = (P_world - pose.translation) @ pose.rotation
+    return X[:, :2] / X[:, 2:3]
+
+
+def circle_points(t: np.ndarray, rate: float, radius: float = 0.08, depth: float = 0.5,
+                  tilt: float = 0.6) -> np.ndarray:
+    """(n, k=3, 3) world points of 3 markers on circles about a tilted axis, camera at origin."""
+    axis = np.array([0.0, math.sin(tilt), math.cos(tilt)])
+    u = np.cross(axis, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    c = np.array([0.02, -0.01, depth])
+    offs = np.array([0.0, 2.1, 4.0])
+    ph = rate * t[:, None] + offs[None, :]
+    return (c + radius * (np.cos(ph)[..., None] * u + np.sin(ph)[..., None] * v)
+            + 0.01 * np.arange(3)[None, :, None] * axis)
+
+
+def test_ring_buffer_keeps_the_newest_frames_in_order() -> None:
+    buf = TraceBuffer(2, capacity=5)
+    for i in range(8):
+        buf.push(float(i), np.full((2, 2), float(i)), pin.SE3.Identity())
+    assert len(buf) == 5
+    np.testing.assert_array_equal(buf.times(), [3, 4, 5, 6, 7])
+    np.testing.assert_array_equal(buf.times(2), [6, 7])
+    assert buf.raw().shape == (2, 5, 2) and buf.raw()[0, -1, 0] == 7.0
+    buf.clear()
+    assert len(buf) == 0
+    with pytest.raises(ValueError):
+        TraceBuffer(2, capacity=1)
+
+
+def test_compensation_is_exact_with_the_true_depth() -> None:
+    """A static point seen from moving cameras lands where the current camera sees it."""
+    rng = np.random.default_rng(0)
+    P = np.array([[0.05, -0.02, 0.6], [-0.04, 0.03, 0.6]])  # same depth in the first camera
+    buf = TraceBuffer(2, capacity=50)
+    poses = []
+    for i in range(20):
+        # small motions keep the depth close to 0.6 for every camera: use pure rotations
+        pose = pin.SE3(pin.exp3(rng.normal(scale=0.05, size=3)), np.zeros(3))
+        poses.append(pose)
+        buf.push(float(i), project(P, pose), pose)
+    now = poses[-1]
+    depth = np.array([(P - p.translation) @ p.rotation for p in poses])[:, :, 2].T  # (k, n)
+    comp = buf.compensated(now, depth)
+    np.testing.assert_allclose(comp, np.repeat(project(P, now)[:, None, :], 20, axis=1),
+                               atol=1e-12)
+
+
+def test_compensation_error_vanishes_when_the_camera_stands_still() -> None:
+    P = np.array([[0.05, -0.02, 0.5], [-0.04, 0.03, 0.7]])
+    pose = pin.SE3(np.eye(3), np.array([0.01, 0.0, 0.0]))
+    buf = TraceBuffer(2, capacity=10)
+    for i in range(5):
+        buf.push(float(i), project(P, pose), pose)
+    # a wrong depth estimate does not matter for samples taken from the current pose
+    np.testing.assert_allclose(buf.compensated(pose, 0.3), buf.raw(), atol=1e-14)
+
+
+def test_estimator_waits_then_trusts_a_spinning_target() -> None:
+    rate = 0.8
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    statuses = []
+    t = np.arange(0, 12.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    rng = np.random.default_rng(1)
+    for i, ti in enumerate(t):
+        est.push(ti, project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(3, 2)), cam)
+        statuses.append(est.estimate(cam, 0.5).status)
+    assert statuses[0] is TraceStatus.WAITING
+    first_ok = statuses.index(TraceStatus.OK)
+    # not before the window spans min_revolutions of a turn
+    assert t[first_ok] >= 0.75 * 2 * math.pi / rate - 0.1
+    assert all(s is TraceStatus.OK for s in statuses[first_ok:])
+    final = est.estimate(cam, 0.5)
+    assert abs(final.omega - rate) < 0.01 * rate
+    assert final.fit is not None and final.valid.all()
+    # the projective fit predicts the next positions
+    pred = final.fit.predict(final.fit.phase_at(np.array([t[-1] + 0.5])))[:, 0, :]
+    true = project(circle_points(np.array([t[-1] + 0.5]), rate)[0], cam)
+    assert np.max(np.abs(pred - true)) < 3e-3
+
+
+def test_estimator_reports_a_still_target() -> None:
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    pts = circle_points(np.zeros(1), 0.0)[0]
+    rng = np.random.default_rng(2)
+    out = None
+    for i in range(90):
+        est.push(i / FPS, project(pts, cam) + rng.normal(scale=0.3 / 600, size=(3, 2)), cam)
+        out = est.estimate(cam, 0.5)
+    assert out is not None and out.status is TraceStatus.STILL and out.omega == 0.0
+    np.testing.assert_allclose(out.fit.predict(0.0)[:, 0, :], project(pts, cam), atol=1e-3)
+
+
+def test_estimator_flags_motion_at_the_nyquist_limit() -> None:
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    rate = 0.995 * math.pi * FPS  # just below Nyquist: indistinguishable from aliasing
+    t = np.arange(0, 4.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    seen = set()
+    for i, ti in enumerate(t):
+        est.push(ti, project(pts[i], cam), cam)
+        seen.add(est.estimate(cam, 0.5).status)
+    assert TraceStatus.ALIASED in seen and TraceStatus.OK not in seen
+
+
+def test_estimator_with_all_markers_hidden_keeps_waiting() -> None:
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    for i in range(120):
+        est.push(i / FPS, np.full((3, 2), np.nan), cam)
+        out = est.estimate(cam, 0.5)
+        assert out.status in (TraceStatus.WAITING, TraceStatus.TOO_FEW)
+        assert out.fit is None or np.all(np.isfinite(out.fit.params))
+
+
+def test_bad_estimator_options_raise() -> None:
+    with pytest.raises(ValueError, match="model"):
+        TraceEstimator(3, FPS, model="conic")
+    with pytest.raises(ValueError):
+        TraceEstimator(3, 0.0)

@@ -1,0 +1,149 @@
+"""Closed-loop acceptance on the tumbling satellite mock-up (issue: the tumbling-object servo).
+
+Scenario (all seeded): camera at 30 fps, target spinning at 0.5 rad/s about an axis along the
+desired camera's x, y, z or an oblique direction, 4 markers, start 15-25 cm and 20-45 deg away,
+standoff 0.4 m, pixel noise 0.5 px. The controller sees only (t, q, pixels).
+Each run is simulated once per session (cached) and several tests read its metrics.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+
+from armservo.laws import LawStatus
+from armservo.metrics import Metrics
+from armservo.scenario import Scenario, make_scenario
+from armservo.servo import ServoStatus
+from armservo.simulation import SimulationLog
+from armservo.target import satellite_mockup
+
+RATE = 0.5  # [rad/s]
+REV = 2 * math.pi / RATE  # one revolution [s]
+EIGHT_REVS = 8 * REV + 0.5
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
+        "oblique": (1.0, 1.0, 1.0)}
+
+
+@cache
+def scenario(robot: str, axis: str, rate: float = RATE) -> Scenario:
+    return make_scenario(robot, target=satellite_mockup(), rate=rate, axis_camera=AXES[axis],
+                         standoff=0.4, seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
+
+
+@cache
+def run(robot: str, axis: str, law: str, mode: str = "continuous", duration: float = EIGHT_REVS,
+        rate: float = RATE) -> tuple[SimulationLog, Metrics]:
+    sc = scenario(robot, axis, rate)
+    log, m = sc.run(duration, noise_px=0.5, seed=0, law=law, mode=mode)
+    print(f"\n{robot} {axis} {law} {mode}: {m.summary()}")
+    return log, m
+
+
+def assert_safe(log: SimulationLog, m: Metrics) -> None:
+    assert m.nonfinite_commands == 0
+    assert m.position_limit_violations == 0
+    assert m.max_qdot_ratio <= 1.0 + 1e-9
+    assert m.max_qddot_ratio <= 1.0 + 1e-6
+
+
+@pytest.mark.parametrize("axis", list(AXES))
+def test_phase_continuous_reaches_the_desired_pose(axis: str) -> None:
+    log, m = run("panda", axis, "phase")
+    assert_safe(log, m)
+    assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
+    assert m.convergence_time_s <= 8 * REV
+    # joint velocities decay: max |q̇| over the last revolution
+    assert m.max_qdot_window < 0.01
+
+
+@pytest.mark.parametrize("axis", ["z", "x"])
+def test_phase_stop_and_go_reaches_the_desired_pose_more_slowly(axis: str) -> None:
+    log, m = run("panda", axis, "phase", "stop_and_go", duration=16 * REV)
+    assert_safe(log, m)
+    assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
+    assert "observing" in log.status  # the arm did hold still to observe
+    _, mc = run("panda", axis, "phase")
+    # stop-and-go spends most of its time observing at rest: slower than continuous
+    assert m.convergence_time_s > mc.convergence_time_s
+    print(f"\nstop-and-go / continuous convergence time ({axis}): "
+          f"{m.convergence_time_s:.1f} s / {mc.convergence_time_s:.1f} s")
+
+
+@pytest.mark.parametrize("axis", list(AXES))
+def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
+    log, m = run("panda", axis, "classic")
+    assert_safe(log, m)
+    # chasing the moving points: the camera keeps moving fast in the last revolution
+    assert m.max_camera_speed_window > 0.05
+    assert m.translation_error_mm > 50.0
+
+
+def test_classic_converges_on_a_still_satellite() -> None:
+    log, m = run("panda", "z", "classic", duration=20.0, rate=0.0)
+    assert_safe(log, m)
+    assert m.translation_error_mm < 0.5 and m.rotation_error_deg < 0.05
+    assert m.max_qdot_window < 1e-3
+
+
+@pytest.mark.parametrize("axis", ["z", "y"])
+def test_paper_law_drives_the_markers_out_of_view(axis: str) -> None:
+    """Eq. 15 is zero only when each desired point is its ellipse *centre*. The four corner
+    markers' ellipses have centres far from the desired corners (for z all four share one
+    centre): the task is contradictory, the camera is driven off until the markers leave the
+    image, and the servo then holds at rest (no task, no limit violated)."""
+    log, m = run("panda", axis, "paper")
+    assert_safe(log, m)
+    assert m.translation_error_mm > 100.0
+    late = log.outputs[-int(REV * 30):]
+    assert all(o.status is ServoStatus.HOLD for o in late)
+    assert all(np.all(o.qdot == 0.0) for o in late)
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: str) -> None:
+    """The stated intent of the paper: each desired point ends on its marker's ellipse (image
+    residual well under a pixel), but 4 markers give 4 constraints for 6 DoF, so where the
+    camera stops on that family depends on the run: about x it happens to reach the desired pose,
+    about y it stops centimetres and degrees away."""
+    log, m = run("panda", axis, "on_ellipse")
+    assert_safe(log, m)
+    assert m.image_error_px < 0.5
+    assert m.max_qdot_window < 0.01  # it does come to rest
+    if axis == "y":
+        assert m.translation_error_mm > 10.0 and m.rotation_error_deg > 2.0
+
+
+@pytest.mark.parametrize("axis", ["z", "x"])
+def test_ur5_phase_continuous_converges(axis: str) -> None:
+    log, m = run("ur5", axis, "phase")
+    assert_safe(log, m)
+    assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
+    assert m.convergence_time_s <= 8 * REV
+
+
+def test_still_target_degrades_to_classic_ibvs() -> None:
+    log, m = run("panda", "z", "phase", duration=20.0, rate=0.0)
+    assert_safe(log, m)
+    assert ServoStatus.STILL_TARGET.value in log.status
+    assert log.outputs[-1].law_status is LawStatus.STILL_TARGET
+    assert m.translation_error_mm < 1.0 and m.rotation_error_deg < 0.1
+    assert m.max_qdot_window < 1e-3
+
+
+def test_markers_hidden_for_two_seconds() -> None:
+    """All markers vanish for 2 s mid-approach: the traces keep their samples, the servo keeps
+    a finite, in-limit command, and it still converges."""
+    sc = scenario("panda", "z")
+    t_hide = 20.0
+    log, m = sc.run(EIGHT_REVS, noise_px=0.5, seed=0, world_options={"blackouts": [(t_hide, 22.0)]},
+                    law="phase")
+    assert_safe(log, m)
+    hidden = (log.t >= t_hide) & (log.t < 22.0)
+    assert np.all(np.isnan(log.pixels[hidden]))
+    assert all(o.n_visible == 0 for o, h in zip(log.outputs, hidden, strict=True) if h)
+    assert np.all(np.isfinite(log.qdot))
+    assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
