@@ -180,7 +180,7 @@ class TraceEstimator:
         min_coverage: float = 0.55 * math.pi,
         min_markers: int = 3,
         still_tol: float = 2e-3,
-        min_still_s: float = 1.0,
+        min_still_s: float = 2.0,
         min_window_s: float = 2.0,
         min_revolutions: float = 0.75,
         omega_update_s: float = 0.2,
@@ -312,9 +312,12 @@ class TraceEstimator:
             if not local:
                 self._since_global = 0
         if est.status is FitStatus.STILL:
-            seen = np.any(np.all(np.isfinite(xy), axis=2), axis=0)
-            seen_span = float(t[seen][-1] - t[seen][0]) if seen.sum() > 1 else 0.0
-            if seen_span < self.min_still_s:
+            # Still means: seen, well, for a while. Count the frames in which enough markers
+            # were seen; a target that was seen spinning must be watched for half a turn, since
+            # near a face's visibility edge a marker barely moves in the image.
+            well_seen = np.sum(np.all(np.isfinite(xy), axis=2), axis=0) >= self.min_markers
+            needed = max(self.min_still_s, math.pi / self._omega_hint if self._omega_hint else 0.0)
+            if np.count_nonzero(well_seen) < 0.8 * needed * self.fps:
                 return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
             fit = static_fit(t, xy)
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t), span)
@@ -323,9 +326,11 @@ class TraceEstimator:
         if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
         omega = est.omega
-        if self._omega is None and span * omega < 2 * math.pi * self.min_revolutions:
-            # An arc of a circle fits many rates: trust ω only once the window spans enough
-            # of a revolution at that rate.
+        # An arc of a circle fits many rates: trust ω only once the window spans enough of a
+        # revolution at that rate, or at the earlier trusted rate if slower (a short window can
+        # favour a wrong, faster rate that would pass the test by itself).
+        slowest = min(omega, self._omega_hint) if self._omega_hint else omega
+        if self._omega is None and span * slowest < 2 * math.pi * self.min_revolutions:
             return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
         if need < len(t):
