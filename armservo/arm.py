@@ -140,7 +140,7 @@ class Arm:
         except (RuntimeError, ValueError) as exc:
             raise ValueError(f"{path}: Pinocchio cannot parse this URDF: {exc}") from None
 
-        locked = (
+        locked: dict[str, float | None] = (
             {str(k): float(v) for k, v in locked_joints.items()}
             if isinstance(locked_joints, Mapping)
             else {str(k): None for k in locked_joints}
@@ -311,7 +311,8 @@ class Arm:
         return self._visual
 
     def __repr__(self) -> str:
-        return f"Arm({self.name!r}, nv={self.nv}, camera on {self.model.frames[self.camera_frame_id].parentJoint})"
+        parent = self.model.frames[self.camera_frame_id].parentJoint
+        return f"Arm({self.name!r}, nv={self.nv}, camera on joint {self.model.names[parent]})"
 
 
 __all__ = ["CAMERA_FRAME", "Arm", "RobotConfigError"]

@@ -14,6 +14,7 @@ import numpy as np
 
 from armservo.laws import LAWS
 from armservo.robots import available_robots, load_robot_config
+from armservo.servo import ServoOutput
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
         "oblique": (1.0 / math.sqrt(3), 1.0 / math.sqrt(3), 1.0 / math.sqrt(3))}
@@ -56,23 +57,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from armservo.metrics import evaluate
     from armservo.scenario import make_scenario
     from armservo.simulation import simulate
+    from armservo.target import satellite_mockup
 
     if args.robot not in available_robots():
         raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
-    scenario = make_scenario(args.robot, rate=args.rate, axis_camera=AXES[args.axis],
-                             standoff=args.standoff, seed=args.seed)
-    servo = scenario.servo(law=args.law)
+    scenario = make_scenario(args.robot, target=satellite_mockup(), rate=args.rate,
+                             axis_camera=AXES[args.axis], standoff=args.standoff, seed=args.seed,
+                             offset_m=(0.15, 0.25), offset_deg=(20.0, 45.0))
+    servo = scenario.servo(law=args.law, mode=args.mode)
     world = scenario.world(noise_px=args.noise, seed=args.seed)
     d, a = scenario.start_offset
-    print(f"{args.robot}: law {args.law}, target rate {args.rate} rad/s about {args.axis}, "
+    print(f"{args.robot}: law {args.law} ({args.mode}), satellite spinning at {args.rate} rad/s "
+          f"about the desired camera's {args.axis} axis, "
           f"start {d * 100:.1f} cm / {a:.1f} deg from the desired pose")
     every = max(1, round(1.0 / servo.dt))
 
-    def progress(i: int, out: object, q: np.ndarray) -> None:
+    def progress(i: int, out: ServoOutput, q: np.ndarray) -> None:
         if i % every == 0:
-            o = out  # ServoOutput
-            print(f"  t={o.t:6.2f} s  image error {o.image_error_px:8.2f} px  "  # type: ignore[attr-defined]
-                  f"status {o.status.value}", flush=True)  # type: ignore[attr-defined]
+            print(f"  t={out.t:6.2f} s  image error {out.image_error_px:8.2f} px  "
+                  f"status {out.status.value:12s} law {out.law_status.value}", flush=True)
 
     log = simulate(servo, world, scenario.q_start, args.duration,
                    callback=None if args.quiet else progress)
@@ -93,13 +96,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one closed-loop simulation headless and print its metrics")
     p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
-    p.add_argument("--law", default="classic", choices=sorted(LAWS), help="error law")
-    p.add_argument("--rate", type=_nonneg, default=0.0, help="target spin rate [rad/s]")
+    p.add_argument("--law", default="phase", choices=sorted(LAWS), help="error law")
+    p.add_argument("--mode", default="continuous", choices=("continuous", "stop_and_go"),
+                   help="continuous servoing or the paper's stop-and-go")
+    p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s]")
     p.add_argument("--axis", default="z", choices=sorted(AXES),
                    help="spin axis in the desired camera frame")
-    p.add_argument("--noise", type=_nonneg, default=0.0, help="pixel noise std [px]")
+    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
     p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
-    p.add_argument("--duration", type=_positive, default=10.0, help="simulated time [s]")
+    p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=_cmd_run)

@@ -135,7 +135,7 @@ def simulate(
     dt = servo.dt
     arm = world.arm
     q = arm.check_q(q0).copy()
-    n = int(round(duration / dt))
+    n = round(duration / dt)
     servo.reset()
     ts, qs, qds, poses, pxs, tpxs, st, err, outs = [], [], [], [], [], [], [], [], []
     for i in range(n):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
@@ -94,7 +95,7 @@ class TraceBuffer:
         xy = self._xy[idx]  # (n, k, 2)
         Z = np.asarray(depth, dtype=float)
         Z = Z.T[:, :, None] if Z.ndim == 2 else Z
-        ray = np.concatenate([xy, np.ones(xy.shape[:2] + (1,))], axis=2) * Z  # (n, k, 3)
+        ray = np.concatenate([xy, np.ones((*xy.shape[:2], 1))], axis=2) * Z  # (n, k, 3)
         # Relative pose of each capture camera in the current one: R_rel = R_nowᵀ R_j,
         # p_rel = R_nowᵀ (p_j - p_now).
         Rn = np.asarray(camera_pose.rotation)
@@ -171,7 +172,7 @@ class TraceEstimator:
         k: int,
         fps: float,
         *,
-        model: str = "projective",
+        model: Literal["projective", "harmonic"] = "projective",
         compensate: bool = True,
         omega_min: float = 0.05,
         window_revolutions: float = 1.0,
@@ -203,13 +204,13 @@ class TraceEstimator:
         self.min_markers = int(min_markers)
         self.still_tol = float(still_tol)
         self.min_still_s = float(min_still_s)
-        self.min_frames = max(5, int(math.ceil(min_window_s * self.fps)))
+        self.min_frames = max(5, math.ceil(min_window_s * self.fps))
         self.min_revolutions = float(min_revolutions)
-        self.global_every = max(1, int(round(global_search_s / omega_update_s)))
-        self.local_every = max(1, int(round(omega_update_s * self.fps)))
+        self.global_every = max(1, round(global_search_s / omega_update_s))
+        self.local_every = max(1, round(omega_update_s * self.fps))
         self._since_global = 0
         self._since_local = 0
-        self.buffer = TraceBuffer(self.k, max(2, int(math.ceil(max_window_s * self.fps))))
+        self.buffer = TraceBuffer(self.k, max(2, math.ceil(max_window_s * self.fps)))
         self.depth_from_fit = bool(depth_from_fit)
         self._omega: float | None = None
         self._omega_hint: float | None = None
@@ -277,7 +278,7 @@ class TraceEstimator:
     def _frames_for(self, omega: float, revolutions: float) -> int:
         """Frames covering ``revolutions`` at rate ``omega`` [rad/s], at least ``min_window_s``."""
         rev = revolutions * 2 * math.pi / omega * self.fps
-        return max(int(math.ceil(rev)), self.min_frames)
+        return max(math.ceil(rev), self.min_frames)
 
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         """Fit the traces as seen from ``camera_pose`` (the current camera)."""

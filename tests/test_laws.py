@@ -26,7 +26,7 @@ def markers_at(phase: np.ndarray) -> np.ndarray:
     return CENTRE + np.einsum("pij,mj->mpi", R, BODY)
 
 
-def true_models(pose: pin.SE3):  # noqa: ANN201 - two small closures
+def true_models(pose: pin.SE3):
     """Exact trajectory models x̂(τ) and dx̂/dτ of the markers seen from ``pose``."""
 
     def predict(tau: np.ndarray) -> np.ndarray:
@@ -71,7 +71,7 @@ def test_phase_interaction_matrix_matches_finite_differences(desired: np.ndarray
     Exact at zero residual (envelope theorem); the 1e-5 residual here leaves ~1e-5 relative."""
     pose = pin.SE3.Identity()
     predict, tangent = true_models(pose)
-    tau, x_hat, e, _ = phase_task(predict, tangent, desired, 0.5, grid=360)
+    tau, _x_hat, _e, _ = phase_task(predict, tangent, desired, 0.5, grid=360)
     _, _, _, L = phase_task(predict, tangent, desired, depths(pose, tau), grid=360)
     eps = 1e-6
     for i in range(6):

@@ -10,7 +10,8 @@ same phase. From the trajectory models predict ``x̂_i(τ)`` and take
 ``x̂_i(τ*)`` is the image of a fixed 3D point (the marker at that phase), so its interaction matrix
 is the point matrix; removing the tangent component accounts for τ* sliding as the camera moves
 (envelope theorem at the optimum). The one-dimensional null space left is the orbit about the
-spin axis, the problem's true symmetry (made exact by dropping the smallest singular direction): the camera reaches the desired pose up to a rotation about
+spin axis, the problem's true symmetry (made exact by dropping the smallest singular
+direction): the camera reaches the desired pose up to a rotation about
 the spin axis. No ellipse axes are needed, so edge-on traces are fine.
 """
 
