@@ -9,39 +9,29 @@ poses where every desired point lies on its ellipse.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from armservo.ellipse_jacobians import on_ellipse_error, on_ellipse_error_jacobian
-from armservo.laws.base import LawInput, LawOutput, LawStatus, inactive
-from armservo.laws.paper import ellipse_arrays
-from armservo.laws.trajectory import TrajectoryLaw
-from armservo.traces import TraceEstimate
+from armservo.laws.paper import EllipseLaw
 
 
-class OnEllipseLaw(TrajectoryLaw):
+class OnEllipseLaw(EllipseLaw):
     """``ρ - 1`` per marker: the desired point on the fitted ellipse (see module docstring)."""
 
     name = "on_ellipse"
 
-    def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
-        params, ok = ellipse_arrays(est)
-        k = inp.xy.shape[0]
-        if int(ok.sum()) < self._estimator().min_markers:
-            return inactive(LawStatus.DEGENERATE, k, **info)
-        x0, y0, a, b, al = params[ok].T
-        xs, ys = inp.desired[ok].T
+    def _ellipse_task(self, ellipses: np.ndarray, desired: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x0, y0, a, b, al = ellipses
+        xs, ys = desired
         e = on_ellipse_error(x0, y0, a, b, al, xs, ys)
-        L = on_ellipse_error_jacobian(x0, y0, a, b, al, xs, ys, inp.depth)
-        # The image residual: desired point to the ellipse point on the same ellipse-frame ray.
+        L = on_ellipse_error_jacobian(x0, y0, a, b, al, xs, ys, depth)
+        # The image point: where the ellipse meets the ray from its centre to the desired point
+        # in the ellipse frame.
         C, S = np.cos(al), np.sin(al)
         u = (C * (xs - x0) + S * (ys - y0)) / a
         w = (-S * (xs - x0) + C * (ys - y0)) / b
         rho = np.maximum(np.hypot(u, w), 1e-12)
         px = x0 + a * C * u / rho - b * S * w / rho
         py = y0 + a * S * u / rho + b * C * w / rho
-        closest = np.full((k, 2), np.nan)
-        closest[ok] = np.column_stack([px, py])
-        info.update(ellipses=params, ellipse_ok=ok)
-        return LawOutput(LawStatus.OK, e, L, closest, closest - inp.desired, info)
+        return e, L, np.column_stack([px, py])

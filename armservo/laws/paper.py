@@ -9,6 +9,7 @@ paper's text says. Kept to reproduce the paper; documented as such.
 
 from __future__ import annotations
 
+from abc import abstractmethod
 from typing import Any
 
 import numpy as np
@@ -33,21 +34,36 @@ def ellipse_arrays(est: TraceEstimate) -> tuple[np.ndarray, np.ndarray]:
     return params, ok
 
 
-class PaperLaw(TrajectoryLaw):
-    """Eq. 15 of the paper with the corrected interaction matrix (see module docstring)."""
-
-    name = "paper"
+class EllipseLaw(TrajectoryLaw):
+    """Base of the laws built on the fitted ellipses ``(x0, y0, a, b, α)`` of the traces."""
 
     def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
         params, ok = ellipse_arrays(est)
         k = inp.xy.shape[0]
         if int(ok.sum()) < self._estimator().min_markers:
             return inactive(LawStatus.DEGENERATE, k, **info)
-        x0, y0, a, b, al = params[ok].T
-        xs, ys = inp.desired[ok].T
-        e = paper_error(x0, y0, a, b, al, xs, ys).ravel()
-        L = paper_error_jacobian(x0, y0, a, b, al, xs, ys, inp.depth).reshape(-1, 6)
-        centres = np.full((k, 2), np.nan)
-        centres[ok] = params[ok, :2]
+        e, L, points = self._ellipse_task(params[ok].T, inp.desired[ok].T, inp.depth)
+        features = np.full((k, 2), np.nan)
+        features[ok] = points
         info.update(ellipses=params, ellipse_ok=ok)
-        return LawOutput(LawStatus.OK, e, L, centres, centres - inp.desired, info)
+        return LawOutput(LawStatus.OK, e, L, features, features - inp.desired, info)
+
+    @abstractmethod
+    def _ellipse_task(self, ellipses: np.ndarray, desired: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Error, interaction matrix and the (m, 2) image points the error is measured at, from
+        the ellipses (5, m) and desired points (2, m) of the m trusted markers."""
+
+
+class PaperLaw(EllipseLaw):
+    """Eq. 15 of the paper with the corrected interaction matrix (see module docstring)."""
+
+    name = "paper"
+
+    def _ellipse_task(self, ellipses: np.ndarray, desired: np.ndarray, depth: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x0, y0, a, b, al = ellipses
+        xs, ys = desired
+        e = paper_error(x0, y0, a, b, al, xs, ys).ravel()
+        L = paper_error_jacobian(x0, y0, a, b, al, xs, ys, depth).reshape(-1, 6)
+        return e, L, np.column_stack([x0, y0])  # the law servoes the centres
