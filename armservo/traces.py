@@ -75,6 +75,10 @@ class TraceBuffer:
         n = self._n if last is None else min(int(last), self._n)
         return (self._head - n + np.arange(n)) % self.capacity
 
+    def distances(self, position: FloatArray, last: int | None = None) -> FloatArray:
+        """Distance [m] of each stored camera position (n,), oldest first, to ``position``."""
+        return np.linalg.norm(self._p[self._order(last)] - np.asarray(position), axis=1)
+
     def times(self, last: int | None = None) -> FloatArray:
         """Timestamps (n,) oldest first, of the newest ``last`` frames (default all)."""
         return self._t[self._order(last)]
@@ -160,6 +164,8 @@ class TraceEstimator:
         still_tol: sample spread below which a marker does not move [normalised].
         min_still_s: time a target must be seen not moving before it is declared still [s].
         min_window_s: the shortest window fitted [s].
+        still_radius: once the target is found still, it is re-examined for motion only while
+            the camera stays within this distance [m] over ``min_still_s``.
         min_revolutions: the first ω is trusted once the window spans this many revolutions.
         omega_update_s: period of the local ω refinement [s]; in between ω is held.
         global_search_s: period of the full-band ω search; in between ω is tracked locally [s].
@@ -183,6 +189,7 @@ class TraceEstimator:
         still_tol: float = 2e-3,
         min_still_s: float = 2.0,
         min_window_s: float = 2.0,
+        still_radius: float = 0.002,
         min_revolutions: float = 0.75,
         omega_update_s: float = 0.2,
         global_search_s: float = 2.0,
@@ -205,6 +212,7 @@ class TraceEstimator:
         self.still_tol = float(still_tol)
         self.min_still_s = float(min_still_s)
         self.min_frames = max(5, math.ceil(min_window_s * self.fps))
+        self.still_radius = float(still_radius)
         self.min_revolutions = float(min_revolutions)
         self.global_every = max(1, round(global_search_s / omega_update_s))
         self.local_every = max(1, round(omega_update_s * self.fps))
@@ -214,6 +222,7 @@ class TraceEstimator:
         self.depth_from_fit = bool(depth_from_fit)
         self._omega: float | None = None
         self._omega_hint: float | None = None
+        self._still = False
         self._fit_prev: TrajectoryFit | None = None
         self._ref_phase: float | None = None
 
@@ -222,6 +231,7 @@ class TraceEstimator:
         self.buffer.clear()
         self._omega = None
         self._omega_hint = None
+        self._still = False
         self._fit_prev = None
         self._ref_phase = None
 
@@ -280,12 +290,36 @@ class TraceEstimator:
         rev = revolutions * 2 * math.pi / omega * self.fps
         return max(math.ceil(rev), self.min_frames)
 
+    def _still_check(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate | None:
+        """Once a target was found still, keep it so while the camera moves (compensation with
+        a rough Ẑ would fake motion); re-examine it over the last ``min_still_s`` whenever the
+        camera has stayed within ``still_radius`` of where it is. None: it moves after all."""
+        last = min(len(self.buffer), max(5, math.ceil(self.min_still_s * self.fps)))
+        t, xy = self._window(camera_pose, depth, last)
+        fit = static_fit(t, xy)
+        moved = float(np.max(self.buffer.distances(camera_pose.translation, last)))
+        if moved > self.still_radius:
+            return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t),
+                                 float(t[-1] - t[0]))
+        seen = np.all(np.isfinite(xy), axis=2)
+        spread = np.array([np.sqrt(np.sum(np.var(xy[i][seen[i]], axis=0))) if seen[i].sum() > 1
+                           else 0.0 for i in range(self.k)])
+        if np.all(spread < self.still_tol):
+            return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t),
+                                 float(t[-1] - t[0]))
+        self._still = False
+        return None
+
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         """Fit the traces as seen from ``camera_pose`` (the current camera)."""
         n = len(self.buffer)
         none = np.zeros(self.k, dtype=bool)
         if n < self.min_frames:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, n, 0.0)
+        if self._still:
+            still = self._still_check(camera_pose, depth)
+            if still is not None:
+                return still
         # ω is estimated on a long window (several passes of each marker pin down the period,
         # even for markers seen half a turn only), the trajectories on a short one (less
         # compensation error while the camera moves). Before ω is known, use all the history.
@@ -320,6 +354,7 @@ class TraceEstimator:
             needed = max(self.min_still_s, math.pi / self._omega_hint if self._omega_hint else 0.0)
             if np.count_nonzero(well_seen) < 0.8 * needed * self.fps:
                 return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
+            self._still = True
             fit = static_fit(t, xy)
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t), span)
         if est.status is FitStatus.ALIASED:
