@@ -201,15 +201,16 @@ class VisualServo:
         p[bad] = np.nan
         return p
 
-    def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, law: LawOutput | None,
-              n_visible: int, detail: str = "") -> ServoOutput:
+    def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, n_visible: int
+              ) -> ServoOutput:
+        """A frame the law cannot use: decelerate toward rest within the limits."""
         if q is None:
             # No posture known yet: only the acceleration limit applies.
             a = self.limits.a_max * self.dt
             qdot = np.clip(np.zeros(self.arm.nv), self._qdot_prev - a, self._qdot_prev + a)
         else:
             qdot = self.limits.bounds(q, self._qdot_prev, self.dt).rest_command()
-        return self._finish(t, q, qdot, status, law, n_visible, detail)
+        return self._finish(t, q, qdot, status, None, n_visible)
 
     def _finish(self, t: float, q: FloatArray | None, qdot: FloatArray, status: ServoStatus,
                 law: LawOutput | None, n_visible: int, detail: str = "",
@@ -243,7 +244,7 @@ class VisualServo:
             ValueError / TypeError: wrong shapes or types (API misuse). Bad *values* (NaN
                 joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
         """
-        q_arr = np.asarray(q, dtype=float) if not isinstance(q, np.ndarray) else q.astype(float)
+        q_arr = np.array(q, dtype=float)
         if q_arr.shape != (self.arm.nq,):
             raise ValueError(f"q must have shape ({self.arm.nq},), got {q_arr.shape}")
         px = self._clean_pixels(pixels)
@@ -253,9 +254,9 @@ class VisualServo:
         except (TypeError, ValueError):
             raise TypeError(f"t must be a number, got {t!r}") from None
         if not np.all(np.isfinite(q_arr)):
-            return self._hold(t, self._q_prev, ServoStatus.BAD_JOINTS, None, n_visible)
+            return self._hold(t, self._q_prev, ServoStatus.BAD_JOINTS, n_visible)
         if not math.isfinite(t) or t <= self._t_prev:
-            return self._hold(t, q_arr, ServoStatus.BAD_TIMESTAMP, None, n_visible)
+            return self._hold(t, q_arr, ServoStatus.BAD_TIMESTAMP, n_visible)
         self._t_prev = t
         self._q_prev = q_arr.copy()
 

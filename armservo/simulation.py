@@ -11,7 +11,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from armservo.arm import Arm
@@ -159,8 +158,3 @@ def simulate(
     return SimulationLog(np.array(ts), np.array(qs), np.array(qds), np.array(poses),
                          np.array(pxs), np.array(tpxs), tuple(st), np.array(err), tuple(outs), dt)
 
-
-def se3_from_matrix(M: ArrayLike) -> pin.SE3:
-    """pin.SE3 from a 4x4 homogeneous matrix."""
-    A = np.asarray(M, dtype=float)
-    return pin.SE3(A[:3, :3], A[:3, 3])

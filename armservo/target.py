@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
@@ -104,14 +104,6 @@ class RigidTarget:
         if self.normals is None:
             return None
         return self.normals @ self.pose(t).rotation.T
-
-    def with_motion(self, axis: ArrayLike | None = None, rate: float | None = None,
-                    phase0: float | None = None) -> RigidTarget:
-        """A copy with another spin axis, rate or phase."""
-        return RigidTarget(self.markers, self.normals, self.placement,
-                           self.axis if axis is None else np.asarray(axis, dtype=float),
-                           self.rate if rate is None else float(rate),
-                           self.phase0 if phase0 is None else float(phase0), self.boxes, self.name)
 
 
 def square_markers(side: float = 0.1) -> FloatArray:
