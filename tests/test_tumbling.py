@@ -60,7 +60,7 @@ def test_phase_continuous_reaches_the_desired_pose(axis: str) -> None:
     assert m.max_qdot_window < 0.01
 
 
-@pytest.mark.parametrize("axis", ["z", "x"])
+@pytest.mark.parametrize("axis", list(AXES))
 def test_phase_stop_and_go_reaches_the_desired_pose_more_slowly(axis: str) -> None:
     log, m = run("panda", axis, "phase", "stop_and_go", duration=16 * REV)
     assert_safe(log, m)
