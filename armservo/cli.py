@@ -1,6 +1,9 @@
 """Command-line interface: ``armservo <command>``.
 
-Commands print one clear line and exit with status 2 on bad options.
+Commands: ``robots`` (list the configured robots), ``run`` (one headless closed-loop run and its
+metrics), ``demo`` (the closed loop live in meshcat, see :mod:`armservo.demo`), ``compare`` (the
+laws side by side, see :mod:`armservo.compare`). Bad options print
+one clear line and exit with status 2; Ctrl-C exits with status 130.
 """
 
 from __future__ import annotations
@@ -84,6 +87,44 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _law_list(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in LAWS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown law {', '.join(map(repr, bad)) or repr(text)}; laws: {', '.join(sorted(LAWS))}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"a law is repeated in {text!r}")
+    return names
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from armservo.compare import compare_laws, format_table
+
+    if args.robot not in available_robots():
+        raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
+    try:
+        result = compare_laws(robot=args.robot, axis=args.axis, rate=args.rate, noise=args.noise,
+                              duration=args.duration, seed=args.seed, laws=args.laws,
+                              mode=args.mode, out_dir=args.out)
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    print(f"{result.robot}, spin {result.rate:g} rad/s about the desired camera's {result.axis} axis, "
+          f"{result.mode}, start {result.start_offset[0] * 100:.1f} cm / "
+          f"{result.start_offset[1]:.1f} deg away, {result.duration:.1f} s simulated, "
+          f"noise {result.noise:g} px")
+    print(format_table(result))
+    for path in result.files.values():
+        print(f"wrote {path}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from armservo.demo import run_from_args
+
+    return run_from_args(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and docs)."""
     parser = _Parser(
@@ -108,6 +149,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=_cmd_run)
+
+    from armservo.compare import AXES as COMPARE_AXES
+    from armservo.compare import DEFAULT_LAWS, MODES
+
+    p = sub.add_parser(
+        "compare", help="run several laws on one tumbling scenario: one table and one figure",
+        description="Each law on the same seeded scenario (two at a time, one process each); "
+                    "prints a table of final pose error modulo spin, convergence time and the "
+                    "speeds over the last revolution. --out DIR also writes comparison.png, "
+                    "comparison.md and comparison.json.")
+    p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
+    p.add_argument("--axis", default="z", choices=list(COMPARE_AXES),
+                   help="spin axis in the desired camera frame")
+    p.add_argument("--rate", type=_nonneg, default=0.5, help="spin rate [rad/s]")
+    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
+    p.add_argument("--duration", type=_positive, default=None,
+                   help="simulated time [s] (default eight revolutions)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the start pose")
+    p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS,
+                   help=f"comma-separated laws (default {','.join(DEFAULT_LAWS)})")
+    p.add_argument("--mode", default="continuous", choices=MODES, help="servo mode")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="folder for comparison.png, comparison.md and comparison.json")
+    p.set_defaults(func=_cmd_compare)
+
+    from armservo.demo import add_arguments as _demo_arguments
+
+    p = sub.add_parser(
+        "demo", help="servo toward the spinning satellite live in the browser (meshcat)",
+        description="Run the closed loop live in meshcat: prints the viewer's URL, one progress "
+                    "line per simulated second and a final summary (metrics, control-step timing). "
+                    "Ctrl-C stops it cleanly (exit status 130).")
+    _demo_arguments(p)
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 

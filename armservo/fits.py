@@ -915,7 +915,7 @@ class _Objective:
             self.weight = np.ones(arr.shape[0])
         else:
             self.x, sigma = _hartley(arr, mask, mean)
-            self.weight = cnt / (sigma * sigma)
+            self.weight = cnt / sigma / sigma  # not / σ²: σ ~ 1e200 for a still marker would overflow
             self.ms0 = np.sum(self.x * self.x, axis=(1, 2)) / np.maximum(cnt, 1)
         # bound the batch: (g, n, 6) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
         self.chunk = max(1, min(8192 // max(arr.shape[0], 1), 32768 // max(t.size, 1)))

@@ -10,16 +10,8 @@ page shows a half-loaded scene.
 
 from __future__ import annotations
 
-import asyncio
-import base64
-import json
-import re
-import shutil
-import subprocess
-import tempfile
 import threading
 import time
-import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -29,18 +21,19 @@ import pytest
 pytest.importorskip("meshcat")
 umsgpack = pytest.importorskip("umsgpack")
 
+from browser import (  # noqa: E402  (tests/browser.py: shared with test_demo)
+    DevToolsBrowser,
+    check_scene_pixels,
+    cli_screenshot,
+    decode_commands,
+    keep,
+    need_chromium,
+    read_png,
+)
+
 from armservo.scenario import Scenario, make_scenario  # noqa: E402
 from armservo.target import Box, RigidTarget, square_markers  # noqa: E402
 from armservo.viewer import MeshcatViewer, marker_colors  # noqa: E402
-
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_FLAGS = [
-    "--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-    "--no-first-run", "--disable-background-networking", "--disable-component-update",
-    "--disable-sync", "--disable-breakpad", "--window-size=800,600",
-]
-#: Keep a copy of the screenshots here when the folder exists (for a human to look at).
-SHOT_DIR = Path("/tmp/viewer_test_shots")
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -97,163 +90,6 @@ def _orbits(s: Scenario, n: int = 64) -> list[np.ndarray]:
         out.append(c + along * a + np.linalg.norm(radial) * (np.outer(np.cos(th), e1)
                                                              + np.outer(np.sin(th), e2)))
     return out
-
-
-def decode_commands(html: str) -> list[dict]:
-    """The meshcat commands embedded in a static HTML file (base64 msgpack blobs)."""
-    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)', html)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
-
-
-def read_png(path: Path) -> np.ndarray:
-    import matplotlib.image as mpimg
-
-    img = mpimg.imread(str(path))
-    if img.dtype != np.uint8:
-        img = (img * 255).round().astype(np.uint8)
-    return img[..., :3].astype(int)
-
-
-def foreground(img: np.ndarray) -> np.ndarray:
-    """Mask of pixels that are not meshcat's background (a vertical gradient: one colour per
-    row, the row's most common colour). The "Open Controls" bar (top rows) is excluded."""
-    mask = np.zeros(img.shape[:2], dtype=bool)
-    for y in range(25, img.shape[0]):
-        row = img[y]
-        q = row // 8
-        keys, counts = np.unique(q[:, 0] * 1024 + q[:, 1] * 32 + q[:, 2], return_counts=True)
-        k = keys[np.argmax(counts)]
-        bg = np.array([k // 1024, (k // 32) % 32, k % 32]) * 8 + 4
-        mask[y] = np.abs(row - bg).sum(axis=1) > 40
-    return mask
-
-
-def check_scene_pixels(img: np.ndarray, name: str) -> dict[str, float]:
-    """Assert that a screenshot shows the arm (white/grey meshes) and the satellite (gold bus,
-    blue panels) rather than a blank or uniform scene."""
-    fg = foreground(img)
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    whiteish = fg & (img.min(axis=2) > 150) & (img.max(axis=2) - img.min(axis=2) < 40)
-    gold = fg & (r > 120) & (r - b > 60) & (g - b > 30)
-    colours = len(np.unique((img[fg] // 32) @ [64, 8, 1]))
-    stats = {"foreground": fg.mean(), "robot": whiteish.mean(), "gold": gold.mean(),
-             "colours": float(colours)}
-    assert stats["foreground"] > 0.05, f"{name}: scene looks blank {stats}"
-    assert stats["robot"] > 0.01, f"{name}: no arm (white meshes) visible {stats}"
-    assert stats["gold"] > 0.001, f"{name}: no satellite bus visible {stats}"
-    assert colours >= 12, f"{name}: too few colours, a uniform scene? {stats}"
-    return stats
-
-
-def keep(path: Path) -> None:
-    if SHOT_DIR.is_dir():
-        shutil.copy(path, SHOT_DIR / path.name)
-
-
-def need_chromium() -> None:
-    if not CHROMIUM.exists():
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)")
-
-
-def cli_screenshot(url: str, out: Path, budget_ms: int, user_dir: Path) -> Path:
-    """Plain `chromium --headless --screenshot` after `budget_ms` of virtual time."""
-    shutil.rmtree(user_dir, ignore_errors=True)
-    subprocess.run([str(CHROMIUM), *CHROMIUM_FLAGS, f"--user-data-dir={user_dir}",
-                    f"--screenshot={out}", f"--virtual-time-budget={budget_ms}", url],
-                   capture_output=True, timeout=180, check=False)
-    assert out.exists(), f"chromium wrote no screenshot of {url}"
-    return out
-
-
-class DevToolsBrowser:
-    """Headless Chromium driven over the DevTools protocol (enough to load, wait, screenshot)."""
-
-    COUNT_MESHES = ("(() => { if (typeof viewer === 'undefined') return -1; let n = 0;"
-                    " viewer.scene.traverse(o => { if (o.isMesh) n++; }); return n; })()")
-
-    def __init__(self, width: int = 800, height: int = 600) -> None:
-        from tornado.websocket import websocket_connect
-
-        self.dir = Path(tempfile.mkdtemp(prefix="armservo_chromium_"))
-        self.proc = subprocess.Popen(
-            [str(CHROMIUM), *CHROMIUM_FLAGS, "--remote-debugging-port=0",
-             f"--user-data-dir={self.dir}", "about:blank"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        self.loop = asyncio.new_event_loop()
-        self.ws = None
-        try:
-            port_file = self.dir / "DevToolsActivePort"
-            deadline = time.time() + 30
-            while not (port_file.exists() and len(port_file.read_text().split()) >= 2):
-                if time.time() > deadline or self.proc.poll() is not None:
-                    raise RuntimeError("chromium did not open its DevTools port")
-                time.sleep(0.05)
-            port = port_file.read_text().split()[0]
-            with urllib.request.urlopen(f"http://127.0.0.1:{port}/json/list", timeout=10) as r:
-                pages = json.load(r)
-            ws_url = next(p for p in pages if p["type"] == "page")["webSocketDebuggerUrl"]
-
-            async def connect():
-                return await websocket_connect(ws_url, max_message_size=1 << 28)
-
-            self.ws = self.loop.run_until_complete(asyncio.wait_for(connect(), 10))
-            self.next_id = 0
-            self.call("Emulation.setDeviceMetricsOverride", width=width, height=height,
-                      deviceScaleFactor=1, mobile=False)
-        except BaseException:
-            self.close()
-            raise
-
-    def call(self, method: str, timeout: float = 30.0, **params):
-        async def go():
-            self.next_id += 1
-            my = self.next_id
-            await self.ws.write_message(json.dumps({"id": my, "method": method,
-                                                    "params": params}))
-            while True:
-                msg = await self.ws.read_message()
-                if msg is None:
-                    raise RuntimeError("DevTools connection closed")
-                data = json.loads(msg)
-                if data.get("id") == my:
-                    if "error" in data:
-                        raise RuntimeError(f"{method}: {data['error']}")
-                    return data.get("result", {})
-
-        return self.loop.run_until_complete(asyncio.wait_for(go(), timeout))
-
-    def evaluate(self, expression: str):
-        return self.call("Runtime.evaluate", expression=expression,
-                         returnByValue=True).get("result", {}).get("value")
-
-    def load_scene(self, url: str, min_meshes: int, timeout: float = 90.0,
-                   settle: float = 1.5) -> int:
-        """Open url and wait until the meshcat scene holds >= min_meshes meshes, stably."""
-        self.call("Page.navigate", url=url)
-        t0 = time.time()
-        last, since = None, time.time()
-        while time.time() - t0 < timeout:
-            n = self.evaluate(self.COUNT_MESHES)
-            if n != last:
-                last, since = n, time.time()
-            elif n is not None and n >= min_meshes and time.time() - since > settle:
-                return int(n)
-            time.sleep(0.1)
-        raise TimeoutError(f"scene not loaded after {timeout} s ({last} meshes)")
-
-    def screenshot(self, path: Path) -> Path:
-        data = self.call("Page.captureScreenshot", format="png")["data"]
-        path.write_bytes(base64.b64decode(data))
-        return path
-
-    def close(self) -> None:
-        if self.ws is not None:
-            self.ws.close()
-        self.loop.close()
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait(timeout=10)
-        shutil.rmtree(self.dir, ignore_errors=True)
 
 
 # ---------------------------------------------------------------------------------- unit tests
