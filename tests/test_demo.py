@@ -333,3 +333,18 @@ def test_run_and_robots_still_work(capsys: pytest.CaptureFixture[str]) -> None:
     assert rc == 0 and "panda" in out and "ur5" in out
     rc, _, err = run_cli(["run", "--robot", "nosuch"], capsys)
     assert rc == 2 and len(err.splitlines()) == 1
+
+
+def test_screenshot_script_writes_a_png(tmp_path: Path) -> None:
+    need_chromium()
+    out = tmp_path / "shot.png"
+    p = subprocess.run([sys.executable, str(ROOT / "demos" / "screenshot.py"), "--out", str(out),
+                        "--at", "4", "--width", "480", "--height", "320"],
+                       capture_output=True, text=True, timeout=240, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out)
+    assert img.shape[:2] == (320, 480)
+    # not a blank page: many distinct colours
+    assert len(np.unique((img[..., :3] * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
