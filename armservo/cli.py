@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -119,6 +121,54 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _csv(kind: Callable[[str], Any]) -> Callable[[str], tuple[Any, ...]]:
+    def parse(text: str) -> tuple[Any, ...]:
+        try:
+            items = tuple(kind(x.strip()) for x in text.split(",") if x.strip())
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        if not items:
+            raise argparse.ArgumentTypeError(f"empty list: {text!r}")
+        return items
+
+    return parse
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import qpsolvers
+
+    from armservo.bench import BenchCase, BenchResult, format_table, run_bench
+
+    for robot in args.robots:
+        if robot not in available_robots():
+            raise UsageError(f"unknown robot {robot!r}; known robots: {', '.join(available_robots())}")
+    known = sorted(set(qpsolvers.available_solvers) | {"osqp"})
+    for solver in args.solvers:
+        if solver not in known:
+            raise UsageError(f"unknown or uninstalled QP solver {solver!r}; available: {', '.join(known)}")
+    if any(m < 3 for m in args.markers) or any(w <= 0 for w in args.windows):
+        raise UsageError("--markers must be >= 3 and --windows > 0")
+    if args.json is not None:
+        try:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.touch()
+        except OSError as exc:
+            raise UsageError(f"cannot write {args.json}: {exc}") from None
+    cases = [BenchCase(r, m, w, s) for r in args.robots for m in args.markers
+             for w in args.windows for s in args.solvers]
+
+    def progress(res: BenchResult) -> None:
+        c, (med, p90, p99, _) = res.case, res.stats["step"]
+        print(f"  {c.robot} {c.markers} markers, window {c.window_revolutions:g} rev, {c.solver}: "
+              f"step median {med:.2f} ms, p90 {p90:.2f} ms, p99 {p99:.2f} ms", flush=True)
+
+    results = run_bench(cases, args.ticks, args.json, progress)
+    print(format_table(results))
+    if args.json is not None:
+        print(f"wrote {args.json}")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from armservo.demo import run_from_args
 
@@ -173,6 +223,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default=None,
                    help="folder for comparison.png, comparison.md and comparison.json")
     p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("bench", help="per-tick latency of the servo step, by stage",
+                       description="Times VisualServo.step (phase law, continuous) after warm-up "
+                                   "and its stages; medians, p90 and p99 in ms, JSON with --json.")
+    p.add_argument("--robots", type=_csv(str), default=("panda", "ur5"), help="comma-separated robots")
+    p.add_argument("--markers", type=_csv(int), default=(4, 16, 64), help="comma-separated marker counts")
+    p.add_argument("--windows", type=_csv(float), default=(1.0,),
+                   help="comma-separated trajectory windows [revolutions]")
+    p.add_argument("--solvers", type=_csv(str), default=("osqp",),
+                   help="comma-separated QP backends (osqp, daqp, ... as installed)")
+    p.add_argument("--ticks", type=int, default=300, help="timed ticks per case (after warm-up)")
+    p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
+    p.set_defaults(func=_cmd_bench)
 
     from armservo.demo import add_arguments as _demo_arguments
 
