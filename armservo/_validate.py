@@ -6,6 +6,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+def _as_float(value: ArrayLike, name: str, shape: str) -> NDArray[np.float64]:
+    """``value`` as a float array; TypeError naming ``name`` for non-numeric or complex data."""
+    try:
+        complex_values = np.iscomplexobj(value)
+        arr = None if complex_values else np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be a numeric array of shape {shape}: {exc}") from None
+    if arr is None:
+        raise TypeError(f"{name} must be a real numeric array of shape {shape}, got complex values")
+    return arr
+
+
 def as_points(
     value: ArrayLike, dim: int, name: str, *, allow_nan: bool = True, rows: int | None = None
 ) -> NDArray[np.float64]:
@@ -19,10 +31,7 @@ def as_points(
             when ``allow_nan`` is False.
         rows: required number of rows, if fixed.
     """
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a numeric array of shape (k, {dim}): {exc}") from None
+    arr = _as_float(value, name, f"(k, {dim})")
     if arr.ndim != 2 or arr.shape[1] != dim:
         expected = f"({rows if rows is not None else 'k'}, {dim})"
         raise ValueError(f"{name} must have shape {expected}, got {arr.shape}")
@@ -35,10 +44,7 @@ def as_points(
 
 def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) -> NDArray[np.float64]:
     """Return ``value`` as a float (size,) array or raise a ValueError naming ``name``."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise TypeError(f"{name} must be a numeric array of shape ({size},): {exc}") from None
+    arr = _as_float(value, name, f"({size},)")
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armservo._validate import as_points, positive
+from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, TrajectoryLaw, make_law
@@ -244,9 +244,7 @@ class VisualServo:
             ValueError / TypeError: wrong shapes or types (API misuse). Bad *values* (NaN
                 joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
         """
-        q_arr = np.array(q, dtype=float)
-        if q_arr.shape != (self.arm.nq,):
-            raise ValueError(f"q must have shape ({self.arm.nq},), got {q_arr.shape}")
+        q_arr = as_vector(q, self.arm.nq, "q", finite=False).copy()
         px = self._clean_pixels(pixels)
         n_visible = int(np.all(np.isfinite(px), axis=1).sum())
         try:

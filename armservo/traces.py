@@ -366,7 +366,10 @@ class TraceEstimator:
         # revolution at that rate, or at the earlier trusted rate if slower (a short window can
         # favour a wrong, faster rate that would pass the test by itself).
         slowest = min(omega, self._omega_hint) if self._omega_hint else omega
-        if self._omega is None and span * slowest < 2 * math.pi * self.min_revolutions:
+        seen = np.flatnonzero(np.any(np.all(np.isfinite(xy), axis=2), axis=0))
+        # time over which something was seen: frames seeing nothing do not count
+        observed = float(t[seen[-1]] - t[seen[0]]) if seen.size > 1 else 0.0
+        if self._omega is None and observed * slowest < 2 * math.pi * self.min_revolutions:
             return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
         if need < len(t):
