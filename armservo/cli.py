@@ -175,6 +175,21 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_from_args(args)
 
 
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    """The scenario and servo options shared by ``run`` and ``demo``."""
+    p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
+    p.add_argument("--law", default="phase", choices=sorted(LAWS), help="error law (default phase)")
+    p.add_argument("--mode", default="continuous", choices=("continuous", "stop_and_go"),
+                   help="continuous servoing or the paper's stop-and-go")
+    p.add_argument("--axis", default="z", choices=sorted(AXES),
+                   help="spin axis in the desired camera frame")
+    p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s] (>= 0)")
+    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px] (>= 0)")
+    p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
+    p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
+    p.add_argument("--seed", type=int, default=0, help="random seed (start offset, noise)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and docs)."""
     parser = _Parser(
@@ -186,17 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_robots)
 
     p = sub.add_parser("run", help="run one closed-loop simulation headless and print its metrics")
-    p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
-    p.add_argument("--law", default="phase", choices=sorted(LAWS), help="error law")
-    p.add_argument("--mode", default="continuous", choices=("continuous", "stop_and_go"),
-                   help="continuous servoing or the paper's stop-and-go")
-    p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s]")
-    p.add_argument("--axis", default="z", choices=sorted(AXES),
-                   help="spin axis in the desired camera frame")
-    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
-    p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
-    p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    add_scenario_arguments(p)
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=_cmd_run)
 

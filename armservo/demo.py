@@ -34,7 +34,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from armservo.cli import AXES, UsageError, _nonneg, _Parser, _positive
+from armservo.cli import AXES, UsageError, _Parser, add_scenario_arguments
 from armservo.laws import LAWS
 
 if TYPE_CHECKING:
@@ -419,7 +419,7 @@ def _loop(cfg: DemoConfig, scenario: Scenario, servo: Any, world: Any, viewer: M
           on_tick: Callable[[int, ServoOutput, FloatArray], None] | None,
           say: Callable[[str], None]) -> tuple[SimulationLog | None, bool]:
     """The closed loop of :func:`armservo.simulation.simulate`, timed, paced, interruptible."""
-    from armservo.simulation import SimulationLog
+    from armservo.simulation import LogRecorder
 
     arm, camera = scenario.arm, scenario.camera
     dt = servo.dt
@@ -427,15 +427,7 @@ def _loop(cfg: DemoConfig, scenario: Scenario, servo: Any, world: Any, viewer: M
     every = max(1, round(1.0 / dt))
     q = arm.check_q(scenario.q_start).copy()
     servo.reset()
-    ts: list[float] = []
-    qs: list[FloatArray] = []
-    qds: list[FloatArray] = []
-    poses: list[FloatArray] = []
-    pxs: list[FloatArray] = []
-    tpxs: list[FloatArray] = []
-    st: list[str] = []
-    err: list[float] = []
-    outs: list[ServoOutput] = []
+    rec = LogRecorder(world, dt)
     interrupted = False
     perf = time.perf_counter
     wall0 = perf()
@@ -450,15 +442,7 @@ def _loop(cfg: DemoConfig, scenario: Scenario, servo: Any, world: Any, viewer: M
             c1 = perf()
             out = servo.step(t, q, px)
             c2 = perf()
-            ts.append(t)
-            qs.append(q.copy())
-            qds.append(out.qdot)
-            poses.append(arm.camera_pose(q).homogeneous)
-            pxs.append(px)
-            tpxs.append(world.true_pixels(t, q))
-            st.append(out.status.value)
-            err.append(out.image_error_px)
-            outs.append(out)
+            rec.add(t, q, px, out)
             q_next = arm.integrate(q, out.qdot, dt)
             c3 = perf()
             timing.step.append(c2 - c1)
@@ -483,30 +467,15 @@ def _loop(cfg: DemoConfig, scenario: Scenario, servo: Any, world: Any, viewer: M
     except KeyboardInterrupt:
         interrupted = True
     timing.wall_s = perf() - wall0
-    if not ts:
+    if not len(rec):
         return None, interrupted
-    m = len(ts)  # an interrupt may land between the appends: keep whole ticks only
-    m = min(m, len(qs), len(qds), len(poses), len(pxs), len(tpxs), len(st), len(err), len(outs))
-    log = SimulationLog(np.array(ts[:m]), np.array(qs[:m]), np.array(qds[:m]), np.array(poses[:m]),
-                        np.array(pxs[:m]), np.array(tpxs[:m]), tuple(st[:m]), np.array(err[:m]),
-                        tuple(outs[:m]), dt)
-    return log, interrupted
+    return rec.log(), interrupted
 
 
 # ---------------------------------------------------------------------------------- command line
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The demo's options (shared by ``armservo demo`` and ``demos/tumbling_satellite.py``)."""
-    p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
-    p.add_argument("--law", default="phase", choices=sorted(LAWS), help="error law (default phase)")
-    p.add_argument("--mode", default="continuous", choices=("continuous", "stop_and_go"),
-                   help="continuous servoing or the paper's stop-and-go")
-    p.add_argument("--axis", default="z", choices=sorted(AXES),
-                   help="spin axis in the desired camera frame")
-    p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s] (>= 0)")
-    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px] (>= 0)")
-    p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
-    p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
-    p.add_argument("--seed", type=int, default=0, help="random seed (start offset, noise)")
+    add_scenario_arguments(p)
     pace = p.add_mutually_exclusive_group()
     pace.add_argument("--realtime", dest="realtime", action="store_true", default=None,
                       help="simulated time tracks wall time (default with the viewer)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -112,6 +113,35 @@ class SimulationLog:
         return self.q[-1] + self.qdot[-1] * self.dt
 
 
+class LogRecorder:
+    """Collects the ticks of a closed-loop run and builds the :class:`SimulationLog`.
+
+    Each tick is stored as one tuple, so a run interrupted between two ticks (Ctrl-C) still
+    leaves only whole ticks.
+    """
+
+    def __init__(self, world: World, dt: float) -> None:
+        self.world, self.dt = world, float(dt)
+        self._ticks: list[tuple[Any, ...]] = []
+
+    def __len__(self) -> int:
+        return len(self._ticks)
+
+    def add(self, t: float, q: FloatArray, px: FloatArray, out: ServoOutput) -> None:
+        """Record one frame: time [s], joints at capture, observed pixels, the servo's output."""
+        w = self.world
+        self._ticks.append((t, q.copy(), out.qdot, w.arm.camera_pose(q).homogeneous, px,
+                            w.true_pixels(t, q), out.status.value, out.image_error_px, out))
+
+    def log(self) -> SimulationLog:
+        """The log of the recorded ticks (at least one)."""
+        if not self._ticks:
+            raise ValueError("no tick was recorded")
+        t, q, qd, poses, px, tpx, st, err, outs = zip(*self._ticks, strict=True)
+        return SimulationLog(np.array(t), np.array(q), np.array(qd), np.array(poses), np.array(px),
+                             np.array(tpx), tuple(st), np.array(err), tuple(outs), self.dt)
+
+
 def simulate(
     servo: VisualServo,
     world: World,
@@ -134,27 +164,16 @@ def simulate(
     dt = servo.dt
     arm = world.arm
     q = arm.check_q(q0).copy()
-    n = round(duration / dt)
     servo.reset()
-    ts, qs, qds, poses, pxs, tpxs, st, err, outs = [], [], [], [], [], [], [], [], []
-    for i in range(n):
+    rec = LogRecorder(world, dt)
+    for i in range(round(duration / dt)):
         t = i * dt
         px = world.observe(t, q)
         out = servo.step(t, q, px)
-        ts.append(t)
-        qs.append(q.copy())
-        qds.append(out.qdot)
-        poses.append(arm.camera_pose(q).homogeneous)
-        pxs.append(px)
-        tpxs.append(world.true_pixels(t, q))
-        st.append(out.status.value)
-        err.append(out.image_error_px)
-        outs.append(out)
+        rec.add(t, q, px, out)
         if callback is not None:
             callback(i, out, q)
         q = arm.integrate(q, out.qdot, dt)
         if stop is not None and stop(i, out):
             break
-    return SimulationLog(np.array(ts), np.array(qs), np.array(qds), np.array(poses),
-                         np.array(pxs), np.array(tpxs), tuple(st), np.array(err), tuple(outs), dt)
-
+    return rec.log()
