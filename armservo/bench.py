@@ -1,9 +1,15 @@
-"""Per-tick latency of the servo step, by stage (``armservo bench``).
+"""Per-tick latency of the servo step, by stage, against a pink reference (``armservo bench``).
 
 Runs the phase law in continuous mode on a spinning satellite mock-up until the traces are
 trusted, then times ``VisualServo.step`` over many ticks and, through timing wrappers installed
 only for the measurement, its stages: camera kinematics, ego-motion compensation, the ω search,
 the trajectory fits, the error law, and the QP (cost and solve). Reports median / p90 / p99 [ms].
+
+In the same run, :func:`pink_reference` times a plain differential-IK step of `pink
+<https://github.com/stephane-caron/pink>`_ (``pink.solve_ik`` with one frame task) on exactly
+the same reduced Pinocchio model and QP backend, the reference our full step is held to
+(:data:`TARGETS`). pink is optional: ``pip install -e ".[bench]"``.
+
 Speed claims come from here, never from timed assertions in tests.
 """
 
@@ -13,24 +19,44 @@ import contextlib
 import json
 import math
 import time
-from collections import defaultdict
+import warnings
+from collections import Counter, defaultdict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
+import qpsolvers
 
 import armservo.laws.phase as phase_mod
 import armservo.servo as servo_mod
 import armservo.traces as traces_mod
-from armservo.arm import Arm
-from armservo.qp import QPSolver
+from armservo.arm import CAMERA_FRAME, Arm
+from armservo.qp import QPResult, QPSolver, QPStatus
 from armservo.scenario import make_scenario
 from armservo.target import RigidTarget, satellite_mockup
 
 STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "error_law", "qp_cost",
           "qp_solve")
+#: Backends benchmarked by default, those installed (osqp always is).
+DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
+#: Our full step's median over pink's step median, per backend, that a case must not exceed.
+#: Backends not listed (proxqp...) are reported without a target.
+TARGETS: dict[str, float] = {"osqp": 0.5, "daqp": 1.0}
+#: Timing keys of a pink reference: ``update`` (forward kinematics and Jacobians), ``solve_ik``
+#: (QP build and solve) and ``step``, their sum, per tick.
+PINK_KEYS = ("step", "update", "solve_ik")
+#: Camera period of the servo and of the pink reference [s] (``VisualServo``'s default).
+DT = 1.0 / 30.0
+INSTALL_HINT = 'pip install -e ".[bench]"'
+
+Stats = tuple[float, float, float, float]
+
+
+class PinkUnavailableError(ImportError):
+    """pin-pink is not installed: the reference is skipped (the message says how to get it)."""
 
 
 @dataclass(frozen=True)
@@ -47,18 +73,122 @@ class BenchCase:
 class BenchResult:
     """Latency statistics [ms] of one case: ``step`` and each stage -> (median, p90, p99, mean).
 
-    Some stages run only every few ticks (the ω search): their mean is the amortised cost."""
+    Some stages run only every few ticks (the ω search): their mean is the amortised cost.
+    ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
+    decelerates instead of following the backend), ``qp_detail`` the backend's status texts."""
 
     case: BenchCase
     ticks: int
-    stats: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    stats: dict[str, Stats] = field(default_factory=dict)
+    qp_failed: int = 0
+    qp_detail: dict[str, int] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {"case": asdict(self.case), "ticks": self.ticks,
-                "stats_ms": {k: list(v) for k, v in self.stats.items()}}
+                "stats_ms": {k: list(v) for k, v in self.stats.items()},
+                "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail)}
 
 
+@dataclass(frozen=True)
+class PinkResult:
+    """Latency statistics [ms] of the pink reference: each of :data:`PINK_KEYS` ->
+    (median, p90, p99, mean).
+
+    Attributes:
+        robot, solver: the model and the QP backend.
+        ticks: timed ticks (after warm-up).
+        failures: timed ticks where ``solve_ik`` raised (the arm then holds still).
+        final_error: norm of the frame task's error after the last tick [m, rad mixed].
+        pink_version: version of the installed pin-pink.
+    """
+
+    robot: str
+    solver: str
+    ticks: int
+    stats: dict[str, Stats]
+    failures: int
+    final_error: float
+    pink_version: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict."""
+        return {"robot": self.robot, "solver": self.solver, "ticks": self.ticks,
+                "stats_ms": {k: list(v) for k, v in self.stats.items()},
+                "failures": self.failures, "final_error": self.final_error,
+                "pink_version": self.pink_version}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One case against the pink reference of the same robot and backend.
+
+    Attributes:
+        ratio: our full-step median over pink's step median [-].
+        target: the ratio not to exceed (:data:`TARGETS`), None when only reported.
+        passed: ``ratio <= target``, None without a target.
+    """
+
+    case: BenchCase
+    ours_ms: float
+    pink_ms: float
+    ratio: float
+    target: float | None
+    passed: bool | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict."""
+        return {"case": asdict(self.case), "ours_step_median_ms": self.ours_ms,
+                "pink_step_median_ms": self.pink_ms, "ratio": self.ratio, "target": self.target,
+                "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class BenchReport:
+    """Everything one ``armservo bench`` run measured, and what it skipped (one line each)."""
+
+    ticks: int
+    results: list[BenchResult]
+    pink: list[PinkResult] = field(default_factory=list)
+    comparisons: list[Comparison] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict: ``cases``, ``pink``, ``vs_pink``, ``targets``, ``skipped``."""
+        return {"ticks": self.ticks, "cases": [r.as_dict() for r in self.results],
+                "pink": [p.as_dict() for p in self.pink],
+                "vs_pink": [c.as_dict() for c in self.comparisons],
+                "targets": dict(TARGETS), "skipped": list(self.skipped)}
+
+
+# --------------------------------------------------------------------------- QP backends
+def available_solvers() -> list[str]:
+    """The QP backends installed now: ``qpsolvers.available_solvers`` plus our own OSQP."""
+    return sorted(set(qpsolvers.available_solvers) | {"osqp"})
+
+
+def split_solvers(requested: Sequence[str]) -> tuple[list[str], list[str]]:
+    """Split requested backends into those installed and one skip message per missing one.
+
+    Raises:
+        ValueError: a name that qpsolvers does not know at all (a typo): the message lists the
+            installed backends.
+    """
+    installed = available_solvers()
+    run: list[str] = []
+    skipped: list[str] = []
+    for name in dict.fromkeys(requested):  # unique, in order
+        if name in installed:
+            run.append(name)
+        elif hasattr(qpsolvers.solvers, f"{name}_solve_problem"):
+            skipped.append(f"skipping QP solver {name!r}: not installed "
+                           f"(qpsolvers[{name}], or {INSTALL_HINT} for daqp and proxqp)")
+        else:
+            raise ValueError(f"unknown QP solver {name!r}; installed: {', '.join(installed)}")
+    return run, skipped
+
+
+# --------------------------------------------------------------------------- our servo
 def grid_target(k: int) -> RigidTarget:
     """The satellite mock-up with ``k`` markers on a grid over its front face."""
     sat = satellite_mockup()
@@ -72,8 +202,9 @@ def grid_target(k: int) -> RigidTarget:
 
 
 @contextlib.contextmanager
-def _timed(log: dict[str, float]) -> Iterator[None]:
-    """Wrap the stage functions so that each call adds its duration to ``log[stage]``."""
+def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> Iterator[None]:
+    """Wrap the stage functions so that each call adds its duration to ``log[stage]`` (and each
+    ``QPSolver.solve`` its result to ``qp_results``)."""
     targets: list[tuple[Any, str, str]] = [
         (Arm, "camera_kinematics", "kinematics"),
         (traces_mod.TraceBuffer, "compensated", "compensation"),
@@ -91,9 +222,12 @@ def _timed(log: dict[str, float]) -> Iterator[None]:
         def wrapper(*a: Any, _fn: Callable[..., Any] = fn, _stage: str = stage, **k: Any) -> Any:
             t0 = time.perf_counter()
             try:
-                return _fn(*a, **k)
+                out = _fn(*a, **k)
             finally:
                 log[_stage] += time.perf_counter() - t0
+            if _stage == "qp_solve" and qp_results is not None:
+                qp_results.append(out)
+            return out
 
         setattr(owner, name, wrapper)
     try:
@@ -103,8 +237,21 @@ def _timed(log: dict[str, float]) -> Iterator[None]:
             setattr(owner, name, fn)
 
 
+def _stats(seconds: Sequence[float]) -> Stats:
+    """(median, p90, p99, mean) [ms] of durations [s]."""
+    a = np.asarray(seconds, dtype=float) * 1e3
+    return (float(np.median(a)), float(np.percentile(a, 90)), float(np.percentile(a, 99)),
+            float(np.mean(a)))
+
+
 def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
-    """Bring the servo to steady tracking, then time ``ticks`` steps (each stage per tick)."""
+    """Bring the servo to steady tracking, then time ``ticks`` steps (each stage per tick).
+
+    Args:
+        case: robot, marker count, trajectory window [rev] and QP backend.
+        ticks: timed ticks, after a warm-up of 1.5 revolutions.
+        rate: spin rate of the target [rad/s].
+    """
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
                        seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
     servo = sc.servo(law="phase", solver=case.solver, window_revolutions=case.window_revolutions)
@@ -113,12 +260,14 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     warmup = round(1.5 * 2 * math.pi / rate / servo.dt)  # traces trusted after ~0.75 rev
     steps: list[float] = []
     per_stage: dict[str, list[float]] = defaultdict(list)
+    details: Counter[str] = Counter()
+    qp_results: list[QPResult] = []
     for i in range(warmup + ticks):
         t = i * servo.dt
         px = world.observe(t, q)
         log: dict[str, float] = defaultdict(float)
         if i >= warmup:
-            with _timed(log):
+            with _timed(log, qp_results):
                 t0 = time.perf_counter()
                 out = servo.step(t, q, px)
                 steps.append(time.perf_counter() - t0)
@@ -128,39 +277,235 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
             out = servo.step(t, q, px)
         q = sc.arm.integrate(q, out.qdot, servo.dt)
 
-    def stat(x: Sequence[float]) -> tuple[float, float, float, float]:
-        a = np.asarray(x) * 1e3
-        return (float(np.median(a)), float(np.percentile(a, 90)), float(np.percentile(a, 99)),
-                float(np.mean(a)))
+    details.update(r.detail for r in qp_results)
+    failed = sum(r.status is QPStatus.FAILED for r in qp_results)
+    stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
+    return BenchResult(case, ticks, stats, failed, dict(details))
 
-    stats = {"step": stat(steps)} | {s: stat(per_stage[s]) for s in STAGES}
-    return BenchResult(case, ticks, stats)
+
+# --------------------------------------------------------------------------- pink reference
+def _import_pink() -> Any:
+    try:
+        import pink
+    except ImportError:
+        raise PinkUnavailableError(
+            f"pink reference skipped: pin-pink is not installed ({INSTALL_HINT})") from None
+    return pink
+
+
+def pink_reference(robot: str = "panda", solver: str = "osqp", ticks: int = 300, *,
+                   warmup: int = 60, dt: float = DT, offset_m: float = 0.10,
+                   offset_deg: float = 5.0, orbit_rate: float = 1.0) -> PinkResult:
+    """Time pink's differential IK on our model: the reference for one QP step.
+
+    A ``pink.Configuration`` on exactly the reduced model of ``Arm.from_robot(robot)`` (locked
+    joints removed, our camera frame added), one ``FrameTask`` on that camera frame
+    (:data:`~armservo.arm.CAMERA_FRAME`, unit position and orientation costs, pink's default
+    gain), pink's default limits (configuration limits and the URDF's velocity limits) and
+    damping. The target sits ``offset_m`` and ``offset_deg`` away from the home camera pose, the
+    direction of the offset turning about the camera's optical axis at ``orbit_rate`` so the
+    task never converges to a trivial zero-error QP (``orbit_rate=0`` holds the target still).
+
+    Each tick times ``configuration.update(q)`` (forward kinematics and Jacobians, like our
+    kinematics stage) plus ``pink.solve_ik(configuration, [task], dt, solver=solver)`` with the
+    backend's qpsolvers defaults (OSQP: eps_abs = eps_rel = 1e-3, where our workspace uses 1e-8),
+    then integrates ``q`` (untimed).
+
+    pink hands qpsolvers a dense problem: for OSQP, qpsolvers converts it to sparse matrices and
+    sets up a new OSQP workspace on every call (no warm start). That is pink's real per-tick
+    cost, so it is measured as is; only the SparseConversionWarning it raises each call is
+    silenced. Our OSQP path keeps one workspace and updates it.
+
+    Args:
+        robot: configured robot name.
+        solver: a backend installed in qpsolvers (``osqp``, ``daqp``, ``proxqp``...).
+        ticks: timed ticks, after ``warmup`` untimed ones.
+        dt: tick period [s].
+        offset_m: target's distance from the home camera position [m].
+        offset_deg: target's rotation from the home camera orientation [deg].
+        orbit_rate: turning rate of the offset's direction [rad/s].
+
+    Raises:
+        PinkUnavailableError: pin-pink is not installed (the message says how to install it).
+        ValueError: a backend that qpsolvers does not have.
+    """
+    pink = _import_pink()
+    from pink.tasks import FrameTask
+
+    if solver not in qpsolvers.available_solvers:
+        raise ValueError(f"QP solver {solver!r} is not available in qpsolvers; "
+                         f"installed: {', '.join(sorted(qpsolvers.available_solvers))}")
+    if ticks < 1 or warmup < 0:
+        raise ValueError("ticks must be >= 1 and warmup >= 0")
+    arm = Arm.from_robot(robot)
+    model = arm.model
+    q = arm.q_home.copy()
+    configuration = pink.Configuration(model, arm.data, q)
+    task = FrameTask(CAMERA_FRAME, position_cost=1.0, orientation_cost=1.0)
+    home = pin.SE3(configuration.get_transform_frame_to_world(CAMERA_FRAME))
+    angle = math.radians(offset_deg)
+
+    def target(t: float) -> pin.SE3:
+        c, s = math.cos(orbit_rate * t), math.sin(orbit_rate * t)
+        axis = np.array([c, s, 1.0]) / math.sqrt(2.0)
+        return home * pin.SE3(pin.exp3(angle * axis), offset_m * np.array([c, s, 0.0]))
+
+    updates: list[float] = []
+    solves: list[float] = []
+    failures = 0
+    with warnings.catch_warnings():
+        with contextlib.suppress(AttributeError):  # qpsolvers < 4.5 has no such category
+            warnings.filterwarnings("ignore", category=qpsolvers.warnings.SparseConversionWarning)
+        warnings.filterwarnings("ignore", message=r"Converted matrix .* to scipy\.sparse")
+        # osqp >= 1 on qpsolvers' call without raise_error: noise, not a measurement
+        warnings.filterwarnings("ignore", message="The default value of raise_error",
+                                category=PendingDeprecationWarning)
+        for i in range(warmup + ticks):
+            task.set_target(target(i * dt))
+            t0 = time.perf_counter()
+            configuration.update(q)
+            t1 = time.perf_counter()
+            try:
+                v = pink.solve_ik(configuration, [task], dt, solver=solver)
+                ok = bool(np.all(np.isfinite(v)))
+            except Exception:  # pink's NoSolutionFound (AssertionError before pink 3.2)
+                ok = False
+            t2 = time.perf_counter()
+            if i >= warmup:
+                updates.append(t1 - t0)
+                solves.append(t2 - t1)
+                failures += not ok
+            if ok:
+                q = np.array(pin.integrate(model, q, v * dt))
+    configuration.update(q)
+    error = float(np.linalg.norm(task.compute_error(configuration)))
+    steps = [a + b for a, b in zip(updates, solves, strict=True)]
+    stats = {"step": _stats(steps), "update": _stats(updates), "solve_ik": _stats(solves)}
+    return PinkResult(robot, solver, ticks, stats, failures, error,
+                      str(getattr(pink, "__version__", "?")))
+
+
+def compare_to_pink(results: Sequence[BenchResult], pink: Sequence[PinkResult]) -> list[Comparison]:
+    """Each case against the pink reference of its robot and backend (cases without one are
+    left out)."""
+    ref = {(p.robot, p.solver): p for p in pink}
+    out = []
+    for r in results:
+        p = ref.get((r.case.robot, r.case.solver))
+        if p is None:
+            continue
+        ours, theirs = r.stats["step"][0], p.stats["step"][0]
+        ratio = ours / theirs if theirs > 0 else math.inf
+        target = TARGETS.get(r.case.solver)
+        out.append(Comparison(r.case, ours, theirs, ratio, target,
+                              None if target is None else ratio <= target))
+    return out
+
+
+# --------------------------------------------------------------------------- report
+def _markdown(head: Sequence[str], rows: Sequence[Sequence[str]], right: int) -> str:
+    """A markdown table padded to aligned columns; columns from ``right`` on are numbers."""
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head)]
+
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) if i >= right else c.ljust(w)
+                                 for i, (c, w) in enumerate(zip(cells, widths, strict=True))) + " |"
+
+    sep = "|" + "|".join(("-" * (w + 1) + ":") if i >= right else ("-" * (w + 2))
+                         for i, w in enumerate(widths)) + "|"
+    return "\n".join([line(head), sep, *(line(r) for r in rows)])
 
 
 def format_table(results: Sequence[BenchResult]) -> str:
-    """Markdown table: one row per case; the step's median / p90 / p99 and each stage's mean [ms]."""
-    head = "| robot | markers | window [rev] | solver | step median / p90 / p99 [ms] | " + " | ".join(
-        f"{s} (mean)" for s in STAGES) + " |"
-    sep = "|" + " --- |" * (5 + len(STAGES))
-    rows = [head, sep]
+    """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
+    per tick [ms]."""
+    head = ["robot", "markers", "window [rev]", "solver", "step median", "p90", "p99", *STAGES,
+            "QP failed"]
+    rows = []
     for r in results:
         c = r.case
         m, p90, p99, _ = r.stats["step"]
-        stages = " | ".join(f"{r.stats[s][3]:.3f}" for s in STAGES)
-        rows.append(f"| {c.robot} | {c.markers} | {c.window_revolutions:g} | {c.solver} | "
-                    f"{m:.2f} / {p90:.2f} / {p99:.2f} | {stages} |")
-    return "\n".join(rows)
+        rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, f"{m:.2f}",
+                     f"{p90:.2f}", f"{p99:.2f}", *(f"{r.stats[s][3]:.3f}" for s in STAGES),
+                     f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
+    return ("Servo step [ms] (phase law, steady tracking): median / p90 / p99 of the full step; "
+            "stage columns are means per tick (the ω search runs every few ticks: amortised); "
+            "QP failed: solves whose result the QP guard rejected (the arm then decelerates).\n"
+            + _markdown(head, rows, right=4))
+
+
+def format_pink_table(pink: Sequence[PinkResult]) -> str:
+    """Markdown table of the pink references [ms]."""
+    head = ["robot", "solver", "step median", "p90", "p99", "update", "solve_ik", "failed ticks"]
+    rows = []
+    for p in pink:
+        m, p90, p99, _ = p.stats["step"]
+        rows.append([p.robot, p.solver, f"{m:.3f}", f"{p90:.3f}", f"{p99:.3f}",
+                     f"{p.stats['update'][3]:.3f}", f"{p.stats['solve_ik'][3]:.3f}",
+                     f"{p.failures}/{p.ticks}"])
+    version = pink[0].pink_version if pink else "?"
+    return (f"pink {version} reference [ms]: configuration.update + pink.solve_ik, one FrameTask "
+            "on the camera frame, default limits (update and solve_ik columns are means).\n"
+            + _markdown(head, rows, right=2))
+
+
+def format_comparison(comparisons: Sequence[Comparison]) -> str:
+    """The "vs pink" section: ratio of medians per case, its target and PASS / MISS."""
+    head = ["robot", "markers", "window [rev]", "solver", "ours", "pink", "ratio", "target",
+            "result"]
+    rows = []
+    for c in comparisons:
+        k = c.case
+        target = "report only" if c.target is None else f"<= {c.target:g}"
+        result = "-" if c.passed is None else ("PASS" if c.passed else "MISS")
+        rows.append([k.robot, str(k.markers), f"{k.window_revolutions:g}", k.solver,
+                     f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}", target, result])
+    return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend)\n"
+            + _markdown(head, rows, right=4))
+
+
+def format_report(report: BenchReport) -> str:
+    """Our table, then (when pink ran) the pink table and the "vs pink" section."""
+    parts = [format_table(report.results)]
+    if report.pink:
+        parts += [format_pink_table(report.pink), format_comparison(report.comparisons)]
+    return "\n\n".join(parts)
 
 
 def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | None = None,
-              progress: Callable[[BenchResult], None] | None = None) -> list[BenchResult]:
-    """Run every case; optionally write the results as JSON."""
+              progress: Callable[[BenchResult], None] | None = None, *, pink: bool = True,
+              pink_progress: Callable[[PinkResult], None] | None = None,
+              skipped: Sequence[str] = ()) -> BenchReport:
+    """Run every case, then (``pink=True``) the pink reference of each robot and backend.
+
+    Args:
+        cases: the cases; their backends must be installed (see :func:`split_solvers`).
+        ticks: timed ticks per case and per pink reference.
+        json_path: where to write :meth:`BenchReport.as_dict` as JSON, if given.
+        progress, pink_progress: called after each case / each reference.
+        pink: run the pink references; skipped with one message when pink is missing.
+        skipped: messages about what was left out before (missing backends), kept in the report.
+    """
     results = []
     for case in cases:
         res = run_case(case, ticks)
         results.append(res)
         if progress is not None:
             progress(res)
+    notes = list(skipped)
+    refs: list[PinkResult] = []
+    if pink:
+        try:
+            _import_pink()
+        except PinkUnavailableError as exc:
+            notes.append(str(exc))
+        else:
+            for robot, solver in dict.fromkeys((c.robot, c.solver) for c in cases):
+                ref = pink_reference(robot, solver, ticks)
+                refs.append(ref)
+                if pink_progress is not None:
+                    pink_progress(ref)
+    report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes)
     if json_path is not None:
-        json_path.write_text(json.dumps([r.as_dict() for r in results], indent=2))
-    return results
+        json_path.write_text(json.dumps(report.as_dict(), indent=2))
+    return report

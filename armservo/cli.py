@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -135,35 +136,56 @@ def _csv(kind: Callable[[str], Any]) -> Callable[[str], tuple[Any, ...]]:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    import qpsolvers
-
-    from armservo.bench import BenchCase, BenchResult, format_table, run_bench
+    from armservo.bench import (
+        DEFAULT_SOLVERS,
+        BenchCase,
+        BenchResult,
+        PinkResult,
+        format_report,
+        run_bench,
+        split_solvers,
+    )
 
     for robot in args.robots:
         if robot not in available_robots():
             raise UsageError(f"unknown robot {robot!r}; known robots: {', '.join(available_robots())}")
-    known = sorted(set(qpsolvers.available_solvers) | {"osqp"})
-    for solver in args.solvers:
-        if solver not in known:
-            raise UsageError(f"unknown or uninstalled QP solver {solver!r}; available: {', '.join(known)}")
+    try:
+        solvers, skipped = split_solvers(args.solvers or DEFAULT_SOLVERS)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     if any(m < 3 for m in args.markers) or any(w <= 0 for w in args.windows):
         raise UsageError("--markers must be >= 3 and --windows > 0")
+    if args.ticks < 1:
+        raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
+    if not solvers:
+        raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
         try:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.touch()
         except OSError as exc:
             raise UsageError(f"cannot write {args.json}: {exc}") from None
+    for note in skipped:
+        print(f"armservo bench: {note}", file=sys.stderr)
     cases = [BenchCase(r, m, w, s) for r in args.robots for m in args.markers
-             for w in args.windows for s in args.solvers]
+             for w in args.windows for s in solvers]
 
     def progress(res: BenchResult) -> None:
         c, (med, p90, p99, _) = res.case, res.stats["step"]
         print(f"  {c.robot} {c.markers} markers, window {c.window_revolutions:g} rev, {c.solver}: "
               f"step median {med:.2f} ms, p90 {p90:.2f} ms, p99 {p99:.2f} ms", flush=True)
 
-    results = run_bench(cases, args.ticks, args.json, progress)
-    print(format_table(results))
+    def pink_progress(ref: PinkResult) -> None:
+        med, p90, p99, _ = ref.stats["step"]
+        print(f"  pink reference {ref.robot}, {ref.solver}: step median {med:.3f} ms, "
+              f"p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
+
+    report = run_bench(cases, args.ticks, args.json, progress, pink=not args.no_pink,
+                       pink_progress=pink_progress)
+    for note in report.skipped[len(skipped):]:
+        print(f"armservo bench: {note}", file=sys.stderr)
+    print()
+    print(format_report(report))
     if args.json is not None:
         print(f"wrote {args.json}")
     return 0
@@ -188,6 +210,50 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
     p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
     p.add_argument("--seed", type=int, default=0, help="random seed (start offset, noise)")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from armservo.sweep import RunRecord, SweepPlan, format_rate_table, format_table, run_sweep
+
+    try:
+        plan = SweepPlan(robots=args.robots, axes=args.axes, rates=args.rates, noises=args.noise,
+                         offsets=args.offsets, seeds=args.seeds, laws=args.laws,
+                         modes=args.modes, samples=args.samples, sample_seed=args.sample_seed,
+                         duration=args.duration)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    print(f"{len(plan.conditions())} conditions x {len(plan.laws)} laws x {len(plan.modes)} "
+          f"modes = {len(plan.runs())} runs, {args.workers} workers, results in {args.out}")
+    t0 = time.perf_counter()
+    first: list[int] = []
+
+    def progress(done: int, total: int, r: RunRecord) -> None:
+        if not first:
+            first.append(done - 1)  # runs already in the output folder
+        eta = (time.perf_counter() - t0) / (done - first[0]) * (total - done)
+        if not args.quiet:
+            c = r.condition
+            conv = r.metrics.get("convergence_time_s", math.nan)
+            what = f"converged {conv:.1f} s" if r.success else r.reason
+            print(f"[{done}/{total}] {c.robot} {c.axis} {c.rate:g} rad/s {c.noise:g} px "
+                  f"{c.offset} seed {c.seed} {r.law}/{r.mode}: {what} "
+                  f"({r.wall_s:.1f} s wall, ETA {eta / 60:.1f} min)", flush=True)
+
+    try:
+        summary = run_sweep(plan, args.out, workers=args.workers, progress=progress,
+                            plot=not args.no_plot)
+    except (ValueError, OSError) as exc:
+        raise UsageError(str(exc)) from None
+    print(format_table(summary))
+    print()
+    print(format_rate_table(summary))
+    print(f"limit violations {summary.limit_violations}, non-finite commands "
+          f"{summary.nonfinite_commands}, conditions without a start pose {summary.no_start}")
+    for path in summary.files.values():
+        print(f"wrote {path}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -229,18 +295,59 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder for comparison.png, comparison.md and comparison.json")
     p.set_defaults(func=_cmd_compare)
 
-    p = sub.add_parser("bench", help="per-tick latency of the servo step, by stage",
+    p = sub.add_parser("bench", help="per-tick latency of the servo step, by stage, against pink",
                        description="Times VisualServo.step (phase law, continuous) after warm-up "
-                                   "and its stages; medians, p90 and p99 in ms, JSON with --json.")
+                                   "and its stages; medians, p90 and p99 in ms. In the same run, "
+                                   "pink.solve_ik with one frame task on the same model and QP "
+                                   "backend as the reference (pip install -e \".[bench]\"; "
+                                   "--no-pink skips it), with the ratio of medians and its target "
+                                   "per case. JSON with --json.")
     p.add_argument("--robots", type=_csv(str), default=("panda", "ur5"), help="comma-separated robots")
     p.add_argument("--markers", type=_csv(int), default=(4, 16, 64), help="comma-separated marker counts")
     p.add_argument("--windows", type=_csv(float), default=(1.0,),
                    help="comma-separated trajectory windows [revolutions]")
-    p.add_argument("--solvers", type=_csv(str), default=("osqp",),
-                   help="comma-separated QP backends (osqp, daqp, ... as installed)")
-    p.add_argument("--ticks", type=int, default=300, help="timed ticks per case (after warm-up)")
+    p.add_argument("--solvers", type=_csv(str), default=None,
+                   help="comma-separated QP backends (default osqp,daqp,proxqp; those not "
+                        "installed are skipped with a message)")
+    p.add_argument("--ticks", type=int, default=300,
+                   help="timed ticks per case and per pink reference (after warm-up)")
+    p.add_argument("--no-pink", action="store_true", help="do not run the pink reference")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.set_defaults(func=_cmd_bench)
+
+    from armservo.sweep import OFFSETS, SweepPlan
+
+    d = SweepPlan()
+    p = sub.add_parser(
+        "sweep", help="Monte-Carlo sweep of every law and mode: success rates, convergence times",
+        description="Runs every law in every mode on conditions drawn from robots x spin axes x "
+                    "rates x noise x start offsets x seeds, in a pool of worker processes. Each "
+                    "finished run is appended to OUT/runs.jsonl; running the same command again "
+                    "resumes (runs already there are kept). Writes OUT/summary.md, "
+                    "OUT/summary.json and OUT/sweep.png.")
+    p.add_argument("--robots", type=_csv(str), default=d.robots, help="comma-separated robots")
+    p.add_argument("--axes", type=_csv(str), default=d.axes,
+                   help=f"comma-separated spin axes ({', '.join(COMPARE_AXES)})")
+    p.add_argument("--rates", type=_csv(float), default=d.rates,
+                   help="comma-separated spin rates [rad/s], in [0, 2]")
+    p.add_argument("--noise", type=_csv(float), default=d.noises,
+                   help="comma-separated pixel noise std [px], in [0, 2]")
+    p.add_argument("--offsets", type=_csv(str), default=d.offsets,
+                   help=f"comma-separated start offset classes ({', '.join(OFFSETS)})")
+    p.add_argument("--seeds", type=int, default=d.seeds, help="seeds per grid point")
+    p.add_argument("--laws", type=_law_list, default=d.laws, help="comma-separated laws")
+    p.add_argument("--modes", type=_csv(str), default=d.modes, help="comma-separated modes")
+    p.add_argument("--samples", type=int, default=None,
+                   help="draw this many conditions at random from the grid (default: all)")
+    p.add_argument("--sample-seed", type=int, default=0, help="seed of that draw")
+    p.add_argument("--duration", type=_positive, default=None,
+                   help="simulated time per run [s] (default 5 revolutions, 30-120 s)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("sweep-out"),
+                   help="output folder (default ./sweep-out)")
+    p.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
+    p.add_argument("--quiet", action="store_true", help="no line per run")
+    p.set_defaults(func=_cmd_sweep)
 
     from armservo.demo import add_arguments as _demo_arguments
 

@@ -1,14 +1,54 @@
-"""`armservo bench`: the stage breakdown is measured and reported (no timing assertions)."""
+"""`armservo bench`: the stage breakdown and the pink reference are measured and reported (no
+timing assertions: speed claims come from the bench itself)."""
 
 from __future__ import annotations
 
 import json
+import math
+import sys
 from pathlib import Path
 
 import pytest
+import qpsolvers
 
+import armservo.bench as bench_mod
 from armservo import cli
-from armservo.bench import STAGES, BenchCase, format_table, run_case
+from armservo.bench import (
+    PINK_KEYS,
+    STAGES,
+    TARGETS,
+    BenchCase,
+    BenchReport,
+    BenchResult,
+    PinkResult,
+    PinkUnavailableError,
+    compare_to_pink,
+    format_comparison,
+    format_report,
+    format_table,
+    pink_reference,
+    run_bench,
+    run_case,
+    split_solvers,
+)
+
+
+def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make ``import pink`` fail as if pin-pink were not installed."""
+    monkeypatch.setitem(sys.modules, "pink", None)
+    monkeypatch.setitem(sys.modules, "pink.tasks", None)
+
+
+def _fake_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
+    """Stand-in for :func:`run_case` where only the reporting is under test (no servo run)."""
+    s = (1.0, 1.5, 2.0, 1.1)
+    return BenchResult(case, ticks, {"step": s} | {k: (0.1, 0.1, 0.1, 0.1) for k in STAGES}, 0,
+                       {"solved": ticks})
+
+
+@pytest.fixture
+def fake_cases(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bench_mod, "run_case", _fake_case)
 
 
 def test_run_case_reports_every_stage() -> None:
@@ -19,20 +59,143 @@ def test_run_case_reports_every_stage() -> None:
     # the stages happen inside the step
     assert sum(res.stats[s][3] for s in STAGES) <= res.stats["step"][3] * 1.05
     assert res.stats["qp_solve"][3] > 0 and res.stats["trajectory_fit"][3] > 0
-    assert "| panda | 5 |" in format_table([res])
+    # at most one QP per tick, each counted
+    assert 0 < sum(res.qp_detail.values()) <= 20 and 0 <= res.qp_failed <= sum(res.qp_detail.values())
+    table = format_table([res])
+    assert "| panda | 5 " in table.replace("  ", " ").replace("  ", " ")
+    assert "step median" in table and "QP failed" in table
 
 
-def test_cli_bench_writes_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+def test_pink_reference_reports_finite_positive_stats(solver: str) -> None:
+    pytest.importorskip("pink")
+    if solver not in qpsolvers.available_solvers:
+        pytest.skip(f"{solver} not installed")
+    ref = pink_reference("panda", solver, ticks=15, warmup=5)
+    assert (ref.robot, ref.solver, ref.ticks) == ("panda", solver, 15)
+    assert set(ref.stats) == set(PINK_KEYS)
+    for med, p90, p99, mean in ref.stats.values():
+        assert all(math.isfinite(x) and x > 0 for x in (med, p90, p99, mean))
+        assert med <= p90 <= p99
+    # the step is the two timed parts
+    assert ref.stats["step"][3] == pytest.approx(ref.stats["update"][3] + ref.stats["solve_ik"][3])
+    assert ref.failures == 0 and math.isfinite(ref.final_error)
+    d = ref.as_dict()
+    assert set(d["stats_ms"]) == set(PINK_KEYS) and d["pink_version"] != "?"
+    json.dumps(d)
+
+
+def test_pink_missing_is_a_clear_skip(monkeypatch: pytest.MonkeyPatch) -> None:
+    _no_pink(monkeypatch)
+    with pytest.raises(PinkUnavailableError, match=r'pip install -e "\.\[bench\]"'):
+        pink_reference("panda", "osqp", ticks=2)
+
+
+def _fake_pink(solver: str, step_ms: float) -> PinkResult:
+    s = (step_ms, step_ms, step_ms, step_ms)
+    return PinkResult("panda", solver, 10, {k: s for k in PINK_KEYS}, 0, 0.0, "test")
+
+
+def test_comparison_ratio_target_and_verdict() -> None:
+    res = _fake_case(BenchCase("panda", markers=4), ticks=5)
+    ours = res.stats["step"][0]
+    refs = [_fake_pink("osqp", ours / 0.4), _fake_pink("daqp", ours / 0.4)]
+    [c] = compare_to_pink([res], refs)  # only the osqp case has a case of its own
+    assert c.ratio == pytest.approx(0.4) and c.target == TARGETS["osqp"] and c.passed is True
+    [miss] = compare_to_pink([res], [_fake_pink("osqp", ours / 3.0)])
+    assert miss.passed is False
+    text = format_comparison([c, miss])
+    assert "vs pink" in text and "PASS" in text and "MISS" in text and "<= 0.5" in text
+    assert compare_to_pink([res], []) == []
+
+
+def test_backend_without_target_is_reported_only() -> None:
+    res = _fake_case(BenchCase("panda", 4, 1.0, "proxqp"), ticks=3)
+    [c] = compare_to_pink([res], [_fake_pink("proxqp", 1.0)])
+    assert c.target is None and c.passed is None
+    assert "report only" in format_comparison([c])
+
+
+def test_split_solvers_skips_missing_and_rejects_unknown(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(qpsolvers, "available_solvers", ["osqp"])
+    run, skipped = split_solvers(["osqp", "daqp", "osqp"])
+    assert run == ["osqp"]
+    assert len(skipped) == 1 and "'daqp'" in skipped[0] and "not installed" in skipped[0]
+    with pytest.raises(ValueError, match="unknown QP solver 'nosuch'"):
+        split_solvers(["nosuch"])
+
+
+def test_cli_bench_json_has_pink_and_ratios(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("pink")
     out = tmp_path / "bench.json"
-    assert cli.main(["bench", "--robots", "ur5", "--markers", "4", "--ticks", "10",
-                     "--json", str(out)]) == 0
+    assert cli.main(["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp",
+                     "--ticks", "5", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data[0]["case"]["robot"] == "ur5" and "step" in data[0]["stats_ms"]
-    assert "step median" in capsys.readouterr().out
+    assert [c["case"]["solver"] for c in data["cases"]] == ["osqp"]
+    [ref] = data["pink"]
+    assert (ref["robot"], ref["solver"]) == ("panda", "osqp") and ref["stats_ms"]["step"][0] > 0
+    [cmp] = data["vs_pink"]
+    assert cmp["target"] == 0.5 and cmp["passed"] in (True, False)
+    assert cmp["ratio"] == pytest.approx(cmp["ours_step_median_ms"] / cmp["pink_step_median_ms"])
+    assert data["targets"] == TARGETS and data["skipped"] == []
+    text = capsys.readouterr().out
+    assert "vs pink" in text and "pink reference" in text and "<= 0.5" in text
+    assert ("PASS" in text) or ("MISS" in text)
+
+
+def test_cli_bench_without_pink(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """pink missing: the servo cases still run, one line says how to get the reference."""
+    _no_pink(monkeypatch)
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--robots", "ur5", "--markers", "4", "--solvers", "osqp",
+                     "--ticks", "5", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["cases"][0]["case"]["robot"] == "ur5" and "step" in data["cases"][0]["stats_ms"]
+    assert data["pink"] == [] and data["vs_pink"] == []
+    assert len(data["skipped"]) == 1 and 'pip install -e ".[bench]"' in data["skipped"][0]
+    captured = capsys.readouterr()
+    assert "step median" in captured.out and "vs pink" not in captured.out
+    [line] = captured.err.strip().splitlines()
+    assert "pink reference skipped" in line and 'pip install -e ".[bench]"' in line
+
+
+@pytest.mark.usefixtures("fake_cases")
+def test_cli_bench_no_pink_flag(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp",
+                     "--ticks", "3", "--no-pink"]) == 0
+    captured = capsys.readouterr()
+    assert "step median" in captured.out and "vs pink" not in captured.out and captured.err == ""
+
+
+@pytest.mark.usefixtures("fake_cases")
+def test_cli_bench_missing_backend_is_skipped(capsys: pytest.CaptureFixture[str],
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(qpsolvers, "available_solvers", ["osqp"])
+    assert cli.main(["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp,proxqp",
+                     "--ticks", "3", "--no-pink"]) == 0
+    captured = capsys.readouterr()
+    [line] = captured.err.strip().splitlines()
+    assert "skipping QP solver 'proxqp': not installed" in line
+    assert "| osqp " in captured.out and "proxqp" not in captured.out
+    # nothing left to run: one clear line, exit 2
+    assert cli.main(["bench", "--solvers", "proxqp", "--no-pink"]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert "no requested QP solver is installed" in line and "proxqp" in line
+
+
+@pytest.mark.usefixtures("fake_cases")
+def test_run_bench_report_is_json_ready(monkeypatch: pytest.MonkeyPatch) -> None:
+    _no_pink(monkeypatch)
+    report = run_bench([BenchCase("panda", 4)], ticks=3, skipped=["skipping x"])
+    assert isinstance(report, BenchReport) and report.pink == []
+    assert report.skipped[0] == "skipping x" and "pink reference skipped" in report.skipped[1]
+    assert set(report.as_dict()) == {"ticks", "cases", "pink", "vs_pink", "targets", "skipped"}
+    assert "vs pink" not in format_report(report)
 
 
 @pytest.mark.parametrize("argv", [["--robots", "nope"], ["--solvers", "nosuch"], ["--markers", "2"],
-                                  ["--markers", "x"]])
+                                  ["--markers", "x"], ["--ticks", "0"]])
 def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     try:
         rc = cli.main(["bench", *argv])

@@ -1,0 +1,537 @@
+"""Monte-Carlo sweep of the laws and modes over conditions nobody tuned for (``armservo sweep``).
+
+A *condition* is one draw of robot x spin axis x spin rate [rad/s] x pixel noise [px] x start
+offset class x seed; every law in every mode runs on every condition, each from the same
+seeded start and with the same seeded noise. A *cell* is one (law, mode) pair: per cell the
+sweep reports the success rate, the distribution of convergence times (DESIGN §6: first time
+after which the pose error modulo spin stays under 1 cm and 1°) and the failure reasons.
+
+The runs are spread over a pool of worker processes (both cores by default). Each finished run
+is appended as one JSON line to ``runs.jsonl`` in the output folder, so an interrupted sweep
+resumes where it stopped: runs already in the file are not run again. ``summary.md``,
+``summary.json`` and ``sweep.png`` are written at the end from every run of the plan.
+
+Evaluation tooling: it reads the world's truth; the controller never imports it.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armservo.compare import AXES, DEFAULT_LAWS, MODES, STANDOFF, _check_out_dir, _mp_context
+from armservo.laws import LAWS
+from armservo.metrics import Metrics
+from armservo.robots import available_robots
+from armservo.scenario import make_scenario
+from armservo.simulation import SimulationLog
+from armservo.target import satellite_mockup
+
+__all__ = [
+    "OFFSETS",
+    "Condition",
+    "RunRecord",
+    "SweepPlan",
+    "SweepSummary",
+    "classify",
+    "format_table",
+    "run_sweep",
+    "sweep_duration",
+]
+
+#: Start offset classes: (distance range [m], angle range [deg]) from the desired camera pose.
+OFFSETS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "near": ((0.05, 0.10), (5.0, 15.0)),
+    "far": ((0.15, 0.25), (20.0, 45.0)),
+}
+#: A run counts as converged only if it stayed converged for this long before the end [s].
+SETTLE_S = 5.0
+#: Final camera speed [m/s] above which a run that did not converge is called oscillating.
+OSCILLATION_SPEED = 0.02
+#: Failure reasons, in the order they are checked (see :func:`classify`).
+REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task", "late", "unsettled",
+           "oscillating", "stalled")
+
+
+def sweep_duration(rate: float) -> float:
+    """Simulated time of a run [s]: five revolutions, at least 30 s and at most 120 s.
+
+    At 0.1 rad/s this is under two revolutions: the trajectory laws need 0.75 of one before
+    they trust ω, so slow rates test whether they converge soon after.
+    """
+    if rate <= 0:
+        return 30.0
+    return float(min(max(5 * 2 * math.pi / rate, 30.0), 120.0))
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One draw of the world: what every law and mode is run on."""
+
+    robot: str
+    axis: str
+    rate: float  # [rad/s]
+    noise: float  # [px]
+    offset: str  # a key of OFFSETS
+    seed: int
+
+    @property
+    def key(self) -> str:
+        """Stable identifier (also of the runs' lines in ``runs.jsonl``)."""
+        return f"{self.robot}/{self.axis}/{self.rate:g}/{self.noise:g}/{self.offset}/{self.seed}"
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """The grid the conditions are drawn from, and the cells run on each.
+
+    Attributes:
+        robots, axes, rates [rad/s], noises [px], offsets: the factors.
+        seeds: seeds per grid point (each gives its own start pose and noise).
+        laws, modes: the cells.
+        samples: when given, that many conditions drawn at random (without replacement,
+            seeded by ``sample_seed``) from the full factorial; else all of them.
+        duration: simulated time per run [s]; default :func:`sweep_duration` of the rate.
+    """
+
+    robots: tuple[str, ...] = ("panda", "ur5")
+    axes: tuple[str, ...] = ("x", "y", "z", "oblique")
+    rates: tuple[float, ...] = (0.1, 0.3, 1.0, 2.0)
+    noises: tuple[float, ...] = (0.0, 1.0, 2.0)
+    offsets: tuple[str, ...] = ("near", "far")
+    seeds: int = 1
+    laws: tuple[str, ...] = DEFAULT_LAWS
+    modes: tuple[str, ...] = MODES
+    samples: int | None = None
+    sample_seed: int = 0
+    duration: float | None = None
+
+    def __post_init__(self) -> None:
+        known = available_robots()
+        checks: list[tuple[str, Sequence[Any], Iterable[Any]]] = [
+            ("robots", self.robots, known), ("axes", self.axes, AXES), ("laws", self.laws, LAWS),
+            ("modes", self.modes, MODES), ("offsets", self.offsets, OFFSETS)]
+        for name, values, allowed in checks:
+            allowed = list(allowed)
+            if isinstance(values, str) or not values:
+                raise ValueError(f"{name} must be a non-empty sequence, got {values!r}")
+            for v in values:
+                if v not in allowed:
+                    raise ValueError(f"unknown {name[:-1] if name != 'axes' else 'axis'} {v!r}; "
+                                     f"{name}: {', '.join(map(str, allowed))}")
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} must not repeat, got {list(values)}")
+        for name, vals, lo, hi in (("rates", self.rates, 0.0, 2.0), ("noises", self.noises, 0.0, 2.0)):
+            if not vals:
+                raise ValueError(f"{name} must be a non-empty sequence")
+            for v in vals:
+                if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                    raise ValueError(f"{name} must lie in [{lo:g}, {hi:g}], got {v!r}")
+        if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            raise ValueError(f"seeds must be an integer >= 1, got {self.seeds!r}")
+        if self.samples is not None and not (isinstance(self.samples, int) and self.samples >= 1):
+            raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
+        if self.duration is not None and not (
+                isinstance(self.duration, int | float) and math.isfinite(self.duration)
+                and self.duration > 0):
+            raise ValueError(f"duration must be a finite number > 0 [s], got {self.duration!r}")
+
+    def conditions(self) -> list[Condition]:
+        """The conditions, in a stable order."""
+        grid = [Condition(r, a, float(w), float(n), o, s)
+                for r, a, w, n, o, s in itertools.product(
+                    self.robots, self.axes, self.rates, self.noises, self.offsets,
+                    range(1, self.seeds + 1))]
+        if self.samples is None or self.samples >= len(grid):
+            return grid
+        rng = np.random.default_rng(self.sample_seed)
+        pick = np.sort(rng.choice(len(grid), size=self.samples, replace=False))
+        return [grid[i] for i in pick]
+
+    def runs(self) -> list[tuple[Condition, str, str]]:
+        """Every (condition, law, mode) of the plan."""
+        return [(c, law, mode) for c in self.conditions() for law in self.laws for mode in self.modes]
+
+    def duration_for(self, rate: float) -> float:
+        """Simulated time of a run at ``rate`` [s]."""
+        return float(self.duration) if self.duration is not None else sweep_duration(rate)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run's outcome (one line of ``runs.jsonl``).
+
+    Attributes:
+        condition, law, mode: what was run.
+        duration: simulated time [s].
+        success: converged (and stayed so for ``SETTLE_S``), with no safety fault.
+        reason: ``"ok"`` or the first failure reason of :data:`REASONS`.
+        metrics: :class:`~armservo.metrics.Metrics` as a dict (empty when no start was found).
+        start_offset: start camera distance [m] and angle [deg] from the desired pose.
+        statuses: servo status counts over the run.
+        final_status: the last tick's status.
+        wall_s: wall time of the run [s].
+    """
+
+    condition: Condition
+    law: str
+    mode: str
+    duration: float
+    success: bool
+    reason: str
+    metrics: dict[str, float] = field(default_factory=dict)
+    start_offset: tuple[float, float] = (math.nan, math.nan)
+    statuses: dict[str, int] = field(default_factory=dict)
+    final_status: str = ""
+    wall_s: float = 0.0
+
+    @property
+    def key(self) -> str:
+        """``condition/law/mode``."""
+        return f"{self.condition.key}/{self.law}/{self.mode}"
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict (NaN as null)."""
+        d = asdict(self)
+        d["key"] = self.key
+        return _json_safe(d)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> RunRecord:
+        """Inverse of :meth:`as_dict` (null back to NaN)."""
+        c = d["condition"]
+        cond = Condition(str(c["robot"]), str(c["axis"]), float(c["rate"]), float(c["noise"]),
+                         str(c["offset"]), int(c["seed"]))
+        nan = math.nan
+        return cls(cond, str(d["law"]), str(d["mode"]), float(d["duration"]), bool(d["success"]),
+                   str(d["reason"]),
+                   {k: nan if v is None else float(v) for k, v in d["metrics"].items()},
+                   tuple(nan if v is None else float(v) for v in d["start_offset"]),  # type: ignore[arg-type]
+                   {k: int(v) for k, v in d["statuses"].items()}, str(d["final_status"]),
+                   float(d["wall_s"]))
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str]:
+    """Success and the reason of a run, checked in the order of :data:`REASONS`.
+
+    - ``unsafe``: a position limit violated, a non-finite command, or |q̇| or |q̈| above its
+      limit (round-off tolerance 1e-6);
+    - ``qp_failed``: the QP failed on some tick and the run did not converge;
+    - ``lost_target``: no marker seen on the last tick;
+    - ``no_task``: the servo never acted (every tick held or observed);
+    - ``late``: converged less than ``SETTLE_S`` before the end;
+    - ``unsettled``: ends within 1 cm / 1° but did not stay there;
+    - ``oscillating``: ends away, the camera still moving faster than ``OSCILLATION_SPEED``
+      over the last revolution;
+    - ``stalled``: ends away, and slow (the law's fixed point is not the desired pose, or it
+      gave up).
+    """
+    if (m.position_limit_violations or m.nonfinite_commands or m.max_qdot_ratio > 1 + 1e-6
+            or m.max_qddot_ratio > 1 + 1e-6):
+        return False, "unsafe"
+    conv = m.convergence_time_s
+    converged = math.isfinite(conv) and conv <= duration - SETTLE_S
+    if converged:
+        return True, "ok"
+    statuses = set(log.status)
+    if "qp_failed" in statuses:
+        return False, "qp_failed"
+    if log.outputs[-1].n_visible == 0:
+        return False, "lost_target"
+    if not statuses & {"ok", "still_target"}:
+        return False, "no_task"
+    if math.isfinite(conv):
+        return False, "late"
+    if m.translation_error_mm < 10.0 and m.rotation_error_deg < 1.0:
+        return False, "unsettled"
+    if m.max_camera_speed_window > OSCILLATION_SPEED:
+        return False, "oscillating"
+    return False, "stalled"
+
+
+def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
+    """Worker: build the condition's scenario and run one law in one mode."""
+    t0 = time.perf_counter()
+    (off_m, off_deg) = OFFSETS[cond.offset]
+    try:
+        sc = make_scenario(cond.robot, target=satellite_mockup(), rate=cond.rate,
+                           axis_camera=AXES[cond.axis], standoff=STANDOFF, seed=cond.seed,
+                           offset_m=off_m, offset_deg=off_deg)
+    except RuntimeError:
+        return RunRecord(cond, law, mode, duration, False, "no_start",
+                         wall_s=time.perf_counter() - t0)
+    try:
+        log, m = sc.run(duration, noise_px=cond.noise, seed=cond.seed, law=law, mode=mode)
+    except Exception as exc:  # a bug must not end a long sweep: record it, report it
+        return RunRecord(cond, law, mode, duration, False, "error",
+                         statuses={f"{type(exc).__name__}: {exc}"[:200]: 1},
+                         start_offset=sc.start_offset, wall_s=time.perf_counter() - t0)
+    ok, reason = classify(m, log, duration)
+    return RunRecord(cond, law, mode, duration, ok, reason, m.as_dict(), sc.start_offset,
+                     dict(Counter(log.status)), log.status[-1], time.perf_counter() - t0)
+
+
+def load_records(path: Path) -> tuple[dict[str, RunRecord], int]:
+    """The records of ``runs.jsonl`` by key, and the number of unreadable lines skipped (a line
+    cut short when a sweep was killed mid-write)."""
+    records: dict[str, RunRecord] = {}
+    bad = 0
+    if not path.exists():
+        return records, bad
+    for line in path.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            r = RunRecord.from_dict(json.loads(line))
+        except (ValueError, KeyError, TypeError):
+            bad += 1
+            continue
+        records[r.key] = r
+    return records, bad
+
+
+@dataclass(frozen=True)
+class CellRow:
+    """Figures of one (law, mode) cell over the conditions that had a start pose."""
+
+    law: str
+    mode: str
+    runs: int
+    successes: int
+    convergence_s: tuple[float, float, float]  # (p10, median, p90) over the successes [s]
+    reasons: dict[str, int]
+    limit_violations: int
+    nonfinite_commands: int
+    max_qdot_ratio: float
+    max_qddot_ratio: float
+
+    @property
+    def success_rate(self) -> float:
+        """Successes / runs (NaN without runs)."""
+        return self.successes / self.runs if self.runs else math.nan
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """Everything a sweep found."""
+
+    plan: SweepPlan
+    records: tuple[RunRecord, ...]
+    cells: tuple[CellRow, ...]
+    no_start: int  # conditions without an admissible start pose (not counted in the cells)
+    files: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def limit_violations(self) -> int:
+        """Position-limit violations over every run."""
+        return sum(c.limit_violations for c in self.cells)
+
+    @property
+    def nonfinite_commands(self) -> int:
+        """Non-finite commands over every run."""
+        return sum(c.nonfinite_commands for c in self.cells)
+
+    def cell(self, law: str, mode: str) -> CellRow:
+        """The row of one cell."""
+        for c in self.cells:
+            if (c.law, c.mode) == (law, mode):
+                return c
+        raise KeyError(f"no cell {law}/{mode}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly dict (plan, cells, per-rate success rates; the runs are in runs.jsonl)."""
+        return _json_safe({
+            "plan": asdict(self.plan),
+            "no_start": self.no_start,
+            "cells": [asdict(c) | {"success_rate": c.success_rate} for c in self.cells],
+            "success_by_rate": {f"{law}/{mode}": by for (law, mode), by in
+                                success_by(self.records, "rate").items()},
+        })
+
+
+def summarise(plan: SweepPlan, records: Sequence[RunRecord]) -> SweepSummary:
+    """Per-cell figures of the plan's records."""
+    started = [r for r in records if r.reason != "no_start"]
+    cells = []
+    for law, mode in itertools.product(plan.laws, plan.modes):
+        rs = [r for r in started if r.law == law and r.mode == mode]
+        conv = np.array([r.metrics["convergence_time_s"] for r in rs if r.success])
+        pct = tuple(float(np.percentile(conv, p)) for p in (10, 50, 90)) if conv.size else (
+            math.nan,) * 3
+        m = [r.metrics for r in rs]
+        cells.append(CellRow(
+            law, mode, len(rs), sum(r.success for r in rs), pct,  # type: ignore[arg-type]
+            dict(Counter(r.reason for r in rs if not r.success).most_common()),
+            int(sum(x["position_limit_violations"] for x in m)),
+            int(sum(x["nonfinite_commands"] for x in m)),
+            max((x["max_qdot_ratio"] for x in m), default=0.0),
+            max((x["max_qddot_ratio"] for x in m), default=0.0)))
+    no_start = len({r.condition.key for r in records if r.reason == "no_start"})
+    return SweepSummary(plan, tuple(records), tuple(cells), no_start)
+
+
+def success_by(records: Sequence[RunRecord], factor: str) -> dict[tuple[str, str], dict[str, float]]:
+    """Success rate per (law, mode) and value of a condition factor (``rate``, ``noise``...)."""
+    out: dict[tuple[str, str], dict[str, list[bool]]] = {}
+    for r in records:
+        if r.reason == "no_start":
+            continue
+        v = getattr(r.condition, factor)
+        out.setdefault((r.law, r.mode), {}).setdefault(f"{v:g}" if isinstance(v, float) else v,
+                                                       []).append(r.success)
+    return {cell: {v: float(np.mean(s)) for v, s in by.items()} for cell, by in out.items()}
+
+
+def format_table(summary: SweepSummary) -> str:
+    """Markdown table: one row per cell."""
+    rows = ["| law | mode | success | convergence p10 / median / p90 [s] | failure reasons | "
+            "limit violations | non-finite | max \\|q̇\\|/limit | max \\|q̈\\|/limit |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for c in summary.cells:
+        conv = " / ".join("–" if math.isnan(x) else f"{x:.1f}" for x in c.convergence_s)
+        reasons = ", ".join(f"{k} {v}" for k, v in c.reasons.items()) or "–"
+        rate = "–" if math.isnan(c.success_rate) else f"{100 * c.success_rate:.0f} %"
+        rows.append(f"| {c.law} | {c.mode} | {c.successes}/{c.runs} ({rate}) | {conv} | {reasons} | "
+                    f"{c.limit_violations} | {c.nonfinite_commands} | {c.max_qdot_ratio:.2f} | "
+                    f"{c.max_qddot_ratio:.2f} |")
+    return "\n".join(rows)
+
+
+def format_rate_table(summary: SweepSummary) -> str:
+    """Markdown table: success rate per cell and spin rate."""
+    by = success_by(summary.records, "rate")
+    rates = [f"{w:g}" for w in summary.plan.rates]
+    rows = ["| law | mode | " + " | ".join(f"{w} rad/s" for w in rates) + " |",
+            "| --- | --- |" + " --- |" * len(rates)]
+    for c in summary.cells:
+        vals = by.get((c.law, c.mode), {})
+        rows.append(f"| {c.law} | {c.mode} | " + " | ".join(
+            f"{100 * vals[w]:.0f} %" if w in vals else "–" for w in rates) + " |")
+    return "\n".join(rows)
+
+
+def plot_summary(summary: SweepSummary, path: Path) -> None:
+    """``sweep.png``: success rate vs spin rate per cell, and convergence-time distributions."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.5))
+    by = success_by(summary.records, "rate")
+    rates = [f"{w:g}" for w in summary.plan.rates]
+    for c in summary.cells:
+        vals = by.get((c.law, c.mode), {})
+        y = [100 * vals.get(w, math.nan) for w in rates]
+        ax1.plot([float(w) for w in rates], y, "o-" if c.mode == "continuous" else "s--",
+                 label=f"{c.law} / {c.mode}")
+    ax1.set(xlabel="spin rate [rad/s]", ylabel="success [%]", ylim=(-5, 105),
+            title="success rate by spin rate")
+    ax1.legend(fontsize=7)
+    data, labels = [], []
+    for c in summary.cells:
+        conv = [r.metrics["convergence_time_s"] for r in summary.records
+                if r.law == c.law and r.mode == c.mode and r.success]
+        if conv:
+            data.append(conv)
+            labels.append(f"{c.law}\n{c.mode}")
+    if data:
+        ax2.boxplot(data, tick_labels=labels)
+        ax2.tick_params(axis="x", labelsize=7)
+    ax2.set(ylabel="convergence time [s]", title="convergence time of the successes")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_sweep(
+    plan: SweepPlan,
+    out_dir: str | Path,
+    *,
+    workers: int = 2,
+    progress: Callable[[int, int, RunRecord], None] | None = None,
+    plot: bool = True,
+) -> SweepSummary:
+    """Run the plan's runs not yet in ``out_dir/runs.jsonl`` and summarise all of them.
+
+    Args:
+        plan: the grid and cells.
+        out_dir: output folder (created if needed, checked writable first); receives
+            ``runs.jsonl`` (appended to as runs finish), ``summary.md``, ``summary.json`` and,
+            with ``plot``, ``sweep.png``.
+        workers: worker processes (1 runs in this process).
+        progress: called after each new run with (runs done, runs in the plan, record).
+
+    Returns:
+        :class:`SweepSummary` of every run of the plan (earlier ones included).
+
+    Raises:
+        ValueError: workers < 1. OSError: ``out_dir`` not writable.
+    """
+    if int(workers) < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out = _check_out_dir(out_dir)
+    jsonl = out / "runs.jsonl"
+    done, _ = load_records(jsonl)
+    plan_runs = plan.runs()
+    keys = [f"{c.key}/{law}/{mode}" for c, law, mode in plan_runs]
+    todo = [(c, law, mode, plan.duration_for(c.rate)) for (c, law, mode), k in
+            zip(plan_runs, keys, strict=True) if k not in done]
+    # the slowest runs (low rates, long durations) first: keeps both workers busy to the end
+    todo.sort(key=lambda a: -a[3])
+    n_done = len(plan_runs) - len(todo)
+
+    with jsonl.open("a") as fh:
+        if jsonl.stat().st_size and not jsonl.read_bytes().endswith(b"\n"):
+            fh.write("\n")  # after a line cut short by a kill: start a new one
+        def record(r: RunRecord) -> None:
+            nonlocal n_done
+            fh.write(json.dumps(r.as_dict()) + "\n")
+            fh.flush()
+            done[r.key] = r
+            n_done += 1
+            if progress is not None:
+                progress(n_done, len(plan_runs), r)
+
+        if int(workers) == 1 or len(todo) <= 1:
+            for a in todo:
+                record(run_one(*a))
+        else:
+            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_mp_context()) as pool:
+                pending: set[Future[RunRecord]] = {pool.submit(run_one, *a) for a in todo}
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in finished:
+                        record(f.result())
+
+    summary = summarise(plan, [done[k] for k in keys])
+    files = {"runs": jsonl, "summary_md": out / "summary.md", "summary_json": out / "summary.json"}
+    files["summary_md"].write_text(
+        f"# armservo sweep\n\n{len(plan.conditions())} conditions x {len(plan.laws)} laws x "
+        f"{len(plan.modes)} modes; {summary.no_start} conditions without a start pose.\n\n"
+        f"{format_table(summary)}\n\nSuccess rate by spin rate:\n\n{format_rate_table(summary)}\n")
+    files["summary_json"].write_text(json.dumps(summary.as_dict(), indent=2))
+    if plot:
+        files["plot"] = out / "sweep.png"
+        plot_summary(summary, files["plot"])
+    return SweepSummary(summary.plan, summary.records, summary.cells, summary.no_start, files)

@@ -1,0 +1,218 @@
+"""`armservo sweep`: the CI-sized subset's safety, resuming, the failure reasons, the options."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from armservo.cli import main
+from armservo.metrics import Metrics
+from armservo.sweep import (
+    REASONS,
+    Condition,
+    RunRecord,
+    SweepPlan,
+    SweepSummary,
+    classify,
+    load_records,
+    run_one,
+    run_sweep,
+)
+
+#: The CI-sized subset: two conditions (both robots, two axes, high rates, noise) x every law x
+#: every mode, 8 s each.
+SUBSET = SweepPlan(robots=("panda", "ur5"), axes=("oblique", "x"), rates=(1.0, 2.0),
+                   noises=(2.0,), offsets=("far",), samples=2, sample_seed=3, duration=8.0)
+
+
+@cache
+def _subset(out: str) -> SweepSummary:
+    return run_sweep(SUBSET, out, workers=2, plot=True)
+
+
+@pytest.fixture(scope="module")
+def subset(tmp_path_factory: pytest.TempPathFactory) -> SweepSummary:
+    return _subset(str(tmp_path_factory.mktemp("sweep")))
+
+
+def test_subset_covers_every_law_and_mode_on_both_robots(subset: SweepSummary) -> None:
+    conds = SUBSET.conditions()
+    assert len(conds) == 2 and {c.robot for c in conds} == {"panda", "ur5"}
+    assert len(subset.records) == 2 * 4 * 2
+    assert {(c.law, c.mode) for c in subset.cells} == {
+        (law, mode) for law in SUBSET.laws for mode in SUBSET.modes}
+    assert all(c.runs == 2 for c in subset.cells)  # every condition had a start pose
+
+
+def test_subset_has_no_limit_violation_and_no_non_finite_command(subset: SweepSummary) -> None:
+    assert subset.limit_violations == 0
+    assert subset.nonfinite_commands == 0
+    for c in subset.cells:
+        assert c.max_qdot_ratio <= 1 + 1e-6, c
+        assert c.max_qddot_ratio <= 1 + 1e-6, c
+    reasons = {r.reason for r in subset.records}
+    assert not reasons & {"unsafe", "error", "no_start"}, reasons
+    assert reasons <= {"ok", *REASONS}
+
+
+def test_subset_writes_its_files(subset: SweepSummary) -> None:
+    files = subset.files
+    assert set(files) == {"runs", "summary_md", "summary_json", "plot"}
+    assert files["plot"].stat().st_size > 10_000
+    lines = files["runs"].read_text().splitlines()
+    assert len(lines) == len(subset.records)
+    summary = json.loads(files["summary_json"].read_text())
+    assert len(summary["cells"]) == 8
+    md = files["summary_md"].read_text()
+    assert "| phase | continuous |" in md and "Success rate by spin rate" in md
+
+
+def test_rerun_resumes_and_reruns_only_missing_runs(subset: SweepSummary, tmp_path: Path) -> None:
+    out = tmp_path / "resume"
+    out.mkdir()
+    lines = subset.files["runs"].read_text().splitlines()
+    # one run lost, and the last line cut short as by a kill during the write
+    kept = [ln for ln in lines if '"law": "classic", "mode": "continuous"' not in ln
+            or '"robot": "ur5"' not in ln]
+    assert len(kept) == len(lines) - 1
+    (out / "runs.jsonl").write_text("\n".join(kept) + "\n" + lines[0][:40])
+    records, bad = load_records(out / "runs.jsonl")
+    assert bad == 1 and len(records) == len(lines) - 1
+    seen: list[RunRecord] = []
+    again = run_sweep(SUBSET, out, workers=1, plot=False,
+                      progress=lambda done, total, r: seen.append(r))
+    assert [(r.condition.robot, r.law, r.mode) for r in seen] == [("ur5", "classic", "continuous")]
+    assert len(again.records) == len(lines)
+    assert "plot" not in again.files
+    # nothing left to run
+    seen.clear()
+    run_sweep(SUBSET, out, workers=2, plot=False, progress=lambda d, t, r: seen.append(r))
+    assert seen == []
+
+
+def test_record_round_trips_through_json(subset: SweepSummary) -> None:
+    for r in subset.records:
+        back = RunRecord.from_dict(json.loads(json.dumps(r.as_dict())))
+        assert back.key == r.key and back.reason == r.reason and back.success == r.success
+        for k, v in r.metrics.items():
+            assert (math.isnan(v) and math.isnan(back.metrics[k])) or back.metrics[k] == v
+
+
+def test_a_converging_run_is_a_success() -> None:
+    r = run_one(Condition("panda", "z", 1.0, 0.5, "near", 1), "phase", "continuous", 30.0)
+    assert r.success and r.reason == "ok", r
+    assert r.metrics["convergence_time_s"] < 25.0
+    assert r.metrics["translation_error_mm"] < 10.0
+
+
+def test_a_condition_without_start_pose_is_counted_apart(monkeypatch: pytest.MonkeyPatch) -> None:
+    import armservo.sweep as sweep
+
+    def no_start(*a: Any, **k: Any) -> None:
+        raise RuntimeError("no admissible start pose found in 500 draws")
+
+    monkeypatch.setattr(sweep, "make_scenario", no_start)
+    r = run_one(Condition("panda", "z", 1.0, 0.0, "near", 1), "phase", "continuous", 5.0)
+    assert not r.success and r.reason == "no_start" and r.metrics == {}
+    summary = sweep.summarise(replace(SUBSET, laws=("phase",), modes=("continuous",)), [r])
+    assert summary.no_start == 1 and summary.cells[0].runs == 0
+    assert math.isnan(summary.cells[0].success_rate)
+
+
+def _metrics(**kw: float) -> Metrics:
+    base: dict[str, Any] = dict(
+        translation_error_mm=1.0, rotation_error_deg=0.1, spin_phase_deg=0.0, image_error_px=0.5,
+        convergence_time_s=10.0, window_s=6.0, max_camera_speed_window=0.001,
+        max_camera_rate_window_deg=0.1, max_qdot_window=0.001, position_limit_violations=0,
+        max_qdot_ratio=0.5, max_qddot_ratio=0.5, nonfinite_commands=0)
+    return Metrics(**(base | kw))
+
+
+def _log(statuses: tuple[str, ...] = ("ok",), n_visible: int = 4) -> Any:
+    return SimpleNamespace(status=statuses, outputs=(SimpleNamespace(n_visible=n_visible),))
+
+
+@pytest.mark.parametrize(("metrics", "log", "expected"), [
+    (_metrics(), _log(), (True, "ok")),
+    (_metrics(position_limit_violations=1), _log(), (False, "unsafe")),
+    (_metrics(nonfinite_commands=2), _log(), (False, "unsafe")),
+    (_metrics(max_qdot_ratio=1.01), _log(), (False, "unsafe")),
+    (_metrics(max_qddot_ratio=1.01), _log(), (False, "unsafe")),
+    (_metrics(convergence_time_s=math.nan), _log(("ok", "qp_failed")), (False, "qp_failed")),
+    (_metrics(convergence_time_s=math.nan), _log(n_visible=0), (False, "lost_target")),
+    (_metrics(convergence_time_s=math.nan), _log(("hold", "observing")), (False, "no_task")),
+    (_metrics(convergence_time_s=27.0), _log(), (False, "late")),
+    (_metrics(convergence_time_s=math.nan), _log(), (False, "unsettled")),
+    (_metrics(convergence_time_s=math.nan, translation_error_mm=50.0,
+              max_camera_speed_window=0.1), _log(), (False, "oscillating")),
+    (_metrics(convergence_time_s=math.nan, rotation_error_deg=5.0), _log(), (False, "stalled")),
+])
+def test_classify_known_answers(metrics: Metrics, log: Any, expected: tuple[bool, str]) -> None:
+    assert classify(metrics, log, duration=30.0) == expected
+
+
+def test_sampling_is_seeded_and_without_replacement() -> None:
+    full = SweepPlan().conditions()
+    assert len(full) == 2 * 4 * 4 * 3 * 2
+    a = SweepPlan(samples=20, sample_seed=5).conditions()
+    assert a == SweepPlan(samples=20, sample_seed=5).conditions()
+    assert len({c.key for c in a}) == 20 and set(a) <= set(full)
+    assert a != SweepPlan(samples=20, sample_seed=6).conditions()
+    assert SweepPlan(samples=10_000).conditions() == full
+    assert len(SweepPlan(seeds=3).conditions()) == 3 * len(full)
+
+
+@pytest.mark.parametrize(("kw", "message"), [
+    ({"robots": ("nao",)}, "unknown robot 'nao'"),
+    ({"axes": ("w",)}, "unknown axis 'w'"),
+    ({"laws": ("pid",)}, "unknown law 'pid'"),
+    ({"modes": ("fast",)}, "unknown mode 'fast'"),
+    ({"offsets": ("medium",)}, "unknown offset 'medium'"),
+    ({"rates": (2.5,)}, "rates must lie in [0, 2]"),
+    ({"rates": (math.nan,)}, "rates must lie in [0, 2]"),
+    ({"noises": (-1.0,)}, "noises must lie in [0, 2]"),
+    ({"robots": ()}, "robots must be a non-empty sequence"),
+    ({"robots": "panda"}, "robots must be a non-empty sequence"),
+    ({"laws": ("phase", "phase")}, "laws must not repeat"),
+    ({"seeds": 0}, "seeds must be an integer >= 1"),
+    ({"samples": 0}, "samples must be an integer >= 1"),
+    ({"duration": -1.0}, "duration must be a finite number > 0"),
+])
+def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) -> None:
+    with pytest.raises(ValueError) as exc:
+        SweepPlan(**kw)
+    assert message in str(exc.value)
+
+
+@pytest.mark.parametrize("argv", [
+    ["--rates", "3"], ["--robots", "nao"], ["--laws", "pid"], ["--modes", "x"], ["--seeds", "0"],
+    ["--noise", "a"], ["--workers", "0"], ["--duration", "-2"],
+])
+def test_cli_bad_options_exit_2(argv: list[str], tmp_path: Path,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    try:
+        rc = main(["sweep", "--out", str(tmp_path / "o"), *argv])
+    except SystemExit as exc:  # argparse's own errors
+        rc = exc.code
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error" in err[0]
+
+
+def test_cli_sweep_prints_progress_and_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["sweep", "--robots", "panda", "--axes", "z", "--rates", "2", "--noise", "0",
+                 "--offsets", "near", "--laws", "classic", "--duration", "3", "--out",
+                 str(tmp_path), "--no-plot"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "1 conditions x 1 laws x 2 modes = 2 runs" in out
+    assert "[2/2] panda z 2 rad/s 0 px near seed 1 classic/" in out
+    assert "| classic | continuous |" in out and "limit violations 0, non-finite commands 0" in out
+    assert not (tmp_path / "sweep.png").exists()
