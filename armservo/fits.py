@@ -45,6 +45,7 @@ __all__ = [
     "fit_conics",
     "fit_trajectories",
     "static_fit",
+    "trajectory_points",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -252,15 +253,16 @@ def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
     k, n = mask.shape
     if n == 0:
         return np.zeros(k)
-    # 3·2π sentinel sorts missing samples to the end and keeps the differences finite
-    p = np.where(mask, np.mod(np.broadcast_to(phase, mask.shape), TWO_PI), 3 * TWO_PI)
-    p = np.sort(p, axis=1)
+    # NaN marks missing samples: np.sort puts them last and fmax skips them, so the gaps and the
+    # largest phase are those of the valid samples only, without masking index ranges.
+    with np.errstate(invalid="ignore"):
+        p = np.where(mask, np.mod(phase, TWO_PI), np.nan)
+    p.sort(axis=1)
     cnt = mask.sum(axis=1)
-    gaps = np.where(np.arange(n - 1)[None, :] < (cnt - 1)[:, None], np.diff(p, axis=1), 0.0)
-    last = np.take_along_axis(p, np.maximum(cnt - 1, 0)[:, None], axis=1)[:, 0]
-    wrap = p[:, 0] + TWO_PI - last
-    cov = TWO_PI - np.maximum(np.max(gaps, axis=1, initial=0.0), wrap)
-    return np.where(cnt >= 2, np.clip(cov, 0.0, TWO_PI), 0.0)
+    gap = np.fmax.reduce(np.diff(p, axis=1), axis=1, initial=0.0) if n > 1 else np.zeros(k)
+    wrap = p[:, 0] + TWO_PI - np.fmax.reduce(p, axis=1)
+    cov = TWO_PI - np.maximum(gap, wrap)
+    return np.where(cnt >= 2, np.minimum(np.maximum(cov, 0.0), TWO_PI), 0.0)
 
 
 def _monomials(phase: FloatArray) -> FloatArray:
@@ -269,11 +271,24 @@ def _monomials(phase: FloatArray) -> FloatArray:
     return np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=-1)
 
 
+def _basis_t(c: FloatArray, s: FloatArray) -> FloatArray:
+    """Phase monomials ``[1, c, s, c², cs, s²]`` of (g, n) cosines/sines as (g, 6, n)."""
+    out = np.empty((c.shape[0], 6, c.shape[1]))
+    out[:, 0] = 1.0
+    out[:, 1] = c
+    out[:, 2] = s
+    np.multiply(c, c, out=out[:, 3])
+    np.multiply(c, s, out=out[:, 4])
+    np.multiply(s, s, out=out[:, 5])
+    return out
+
+
 def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
-    """``_monomials(ω_g t_n)`` (g, n, 6); on a uniform ω grid by complex recurrence.
+    """``_monomials(ω_g t_n)`` laid out (g, 6, n); on a uniform ω grid by complex recurrence.
 
     ``e^{iω_g t} = e^{iω_0 t} (e^{iΔω t})^g`` by a cumulative product: one transcendental pair per
-    sample instead of one per (ω, sample), error ~g·1e-16.
+    sample instead of one per (ω, sample), error ~g·1e-16. The (g, 6, n) layout makes the
+    moments one GEMM with no transposed copy (see :class:`_Objective`).
     """
     g = omegas.size
     d = float(omegas[1] - omegas[0]) if g > 1 else 0.0
@@ -281,13 +296,13 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
         np.all(np.abs(np.diff(omegas) - d) <= 1e-12 * max(float(np.max(np.abs(omegas))), 1e-300))
     )
     if not uniform:
-        return _monomials(omegas[:, None] * t[None, :])
+        ph = omegas[:, None] * t[None, :]
+        return _basis_t(np.cos(ph), np.sin(ph))
     z = np.empty((g, t.size), dtype=complex)
     z[0] = np.exp(1j * omegas[0] * t)
     z[1:] = np.exp(1j * d * t)
     z = np.cumprod(z, axis=0)
-    c, s = z.real, z.imag
-    return np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=-1)
+    return _basis_t(np.real(z), np.imag(z))
 
 
 def _moments(mono: FloatArray, F: FloatArray) -> FloatArray:
@@ -525,12 +540,7 @@ class TrajectoryFit:
 
     def predict(self, phase: ArrayLike) -> FloatArray:
         """Image positions at phases (m,) [rad] -> (k, m, 2) [normalised]; a scalar is m = 1."""
-        ph = np.atleast_1d(np.asarray(phase, dtype=float))
-        c, s = np.cos(ph), np.sin(ph)
-        if self.model == "projective":
-            p = np.einsum("kij,jm->kmi", self.params, np.stack([c, s, np.ones_like(c)]))
-            return p[..., :2] / p[..., 2:3]
-        return np.einsum("kij,jm->kmi", self.params, np.stack([np.ones_like(c), c, s]))
+        return self.predict_and_tangent(phase, tangent=False)[0]
 
     def tangent(self, phase: ArrayLike) -> FloatArray:
         """``dx/dφ`` at phases (m,) -> (k, m, 2) [normalised/rad], analytic.
@@ -538,14 +548,19 @@ class TrajectoryFit:
         Harmonic: ``A [-sin φ, cos φ]ᵀ``. Projective, ``p = H u``, ``p' = H u'``,
         ``u' = [-sin φ, cos φ, 0]``: ``d(p₁₂/w)/dφ = (p'₁₂ w - p₁₂ w') / w²``.
         """
-        ph = np.atleast_1d(np.asarray(phase, dtype=float))
-        c, s = np.cos(ph), np.sin(ph)
-        if self.model == "projective":
-            p = np.einsum("kij,jm->kmi", self.params, np.stack([c, s, np.ones_like(c)]))
-            dp = np.einsum("kij,jm->kmi", self.params, np.stack([-s, c, np.zeros_like(c)]))
-            w = p[..., 2:3]
-            return (dp[..., :2] * w - p[..., :2] * dp[..., 2:3]) / (w * w)
-        return np.einsum("kij,jm->kmi", self.params[:, :, 1:], np.stack([-s, c]))
+        return self.predict_and_tangent(phase)[1]
+
+    def predict_and_tangent(
+        self, phase: ArrayLike, markers: NDArray[np.bool_] | None = None, tangent: bool = True
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`predict` and :meth:`tangent` at phases (m,) [rad] from one evaluation.
+
+        ``markers``: boolean (k,) selection of the markers to evaluate (default all), so that a
+        caller iterating on a subset does not compute and index the others every time. Returns
+        two (k', m, 2) arrays (the tangent is empty when ``tangent`` is False).
+        """
+        P = self.params if markers is None else self.params[markers]
+        return trajectory_points(self.model, P, phase, tangent)
 
     def ellipses(self, only_valid: bool = True) -> list[Ellipse | None]:
         """Image ellipse of each marker's orbit; None where there is none or the marker is invalid.
@@ -579,6 +594,41 @@ class TrajectoryFit:
             except (ValueError, np.linalg.LinAlgError):
                 out.append(None)
         return out
+
+
+def trajectory_points(
+    model: AnyModel, params: FloatArray, phase: ArrayLike, tangent: bool = True
+) -> tuple[FloatArray, FloatArray]:
+    """Positions and tangents (k, m, 2) of trajectory parameters (k, ·, 3) at phases (m,) [rad].
+
+    The maths of :meth:`TrajectoryFit.predict` and :meth:`TrajectoryFit.tangent`, for callers
+    that evaluate a fixed set of markers many times (the phase law's τ* search). The tangent is
+    empty (k, 0, 2) when ``tangent`` is False.
+    """
+    ph = np.atleast_1d(np.asarray(phase, dtype=float))
+    m = ph.size
+    c, s = np.cos(ph), np.sin(ph)
+    # Columns [:m]: the basis u(φ) ([cos, sin, 1] projective, [1, cos, sin] otherwise);
+    # columns [m:]: its derivative u'(φ). One matmul evaluates both for every marker.
+    U = np.zeros((3, 2 * m if tangent else m))
+    if model == "projective":
+        U[0, :m], U[1, :m], U[2, :m] = c, s, 1.0
+        if tangent:
+            U[0, m:], U[1, m:] = -s, c
+    else:
+        U[0, :m], U[1, :m], U[2, :m] = 1.0, c, s
+        if tangent:
+            U[1, m:], U[2, m:] = -s, c
+    PU = params @ U  # (k, 3 or 2, m or 2m)
+    if model != "projective":
+        dx = PU[:, :, m:] if tangent else np.empty((params.shape[0], 2, 0))
+        return np.swapaxes(PU[:, :, :m], 1, 2), np.swapaxes(dx, 1, 2)
+    p, w = PU[:, :2, :m], PU[:, 2:3, :m]
+    x = p / w
+    if not tangent:
+        return np.swapaxes(x, 1, 2), np.empty((params.shape[0], 0, 2))
+    dx = (PU[:, :2, m:] * w - p * PU[:, 2:3, m:]) / (w * w)
+    return np.swapaxes(x, 1, 2), np.swapaxes(dx, 1, 2)
 
 
 def _constant_params(model: AnyModel, mean: FloatArray) -> FloatArray:
@@ -654,9 +704,10 @@ def _harmonic_normal(
 
 
 def _projective_reduce(
-    mono: FloatArray, xh: FloatArray, w: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Reduced DLT for g phase sets and k markers (Hartley-normalised samples ``xh``).
+    mom: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Reduced DLT for g phase sets and k markers, from the moments (g, k, 4, 6) of the weights
+    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of Hartley-normalised samples (see :class:`_Objective`).
 
     The DLT equations ``x̂ (h3·u) - h1·u = 0``, ``ŷ (h3·u) - h2·u = 0`` (u = [cos φ, sin φ, 1]) are
     linear in h1, h2 for a fixed denominator row h3: ``h1 = Q⁻¹X h3``, ``h2 = Q⁻¹Y h3`` with
@@ -668,16 +719,15 @@ def _projective_reduce(
     so ``λ_min(S, Q) = min Σ w_i² e_i² / Σ w_i²`` is a depth-weighted mean squared image error. With
     ‖h3‖ = 1 the fit can make every w small (short arcs, phases near Nyquist) and the error vanish
     at wrong ω, which ruins the ω search.
-    Returns ``Q`` (ridged), ``Z = Q⁻¹[X | Y]`` (g, k, 3, 6) and ``S`` (g, k, 3, 3).
+    Returns ``Q`` (ridged), its adjugate and determinant (Q⁻¹ = adj / det) and ``S``
+    (g, k, 3, 3).
     """
-    r2 = np.sum(xh * xh, axis=-1)
-    F = np.stack([w, xh[..., 0] * w, xh[..., 1] * w, r2 * w], axis=-1)  # (k, n, 4)
-    mom = _moments(mono, F)[..., _IDX_PROJ]  # (g, k, 4, 3, 3)
-    Q, X, Y, R = _ridge(mom[:, :, 0]), mom[:, :, 1], mom[:, :, 2], mom[:, :, 3]
+    mats = mom[..., _IDX_PROJ]  # (g, k, 4, 3, 3)
+    Q, X, Y, R = _ridge(mats[:, :, 0]), mats[:, :, 1], mats[:, :, 2], mats[:, :, 3]
     adj, det = _adj3(Q)
     Z = (adj @ np.concatenate([X, Y], axis=-1)) / det[..., None, None]
     S = R - X @ Z[..., :3] - Y @ Z[..., 3:]
-    return Q, Z, 0.5 * (S + np.swapaxes(S, -1, -2))
+    return Q, adj, det, 0.5 * (S + np.swapaxes(S, -1, -2))
 
 
 def _predict_at(model: AnyModel, params: FloatArray, phase: FloatArray) -> FloatArray:
@@ -707,7 +757,7 @@ def _make_fit(
     codes: NDArray[np.int64],
 ) -> TrajectoryFit:
     status = tuple(_STATUS_CODES[c] for c in codes.tolist())
-    valid = np.isin(codes, (_code(FitStatus.OK), _code(FitStatus.STILL)))
+    valid = (codes == _code(FitStatus.OK)) | (codes == _code(FitStatus.STILL))
     return TrajectoryFit(
         model=model,
         omega=float(omega),
@@ -773,56 +823,26 @@ def fit_trajectories(
     phase = omega * (tt - tr)
     mean, cnt = _masked_mean(arr, mask)
     w = mask.astype(float)
-    mono = _monomials(phase[None, :])
+    c, s = np.cos(phase), np.sin(phase)
+    # Centred samples, zero on missing rows (arr is already 0 there: w zeroes the mean too).
+    d = (arr - mean[:, None, :]) * w[..., None]
     ok = np.ones(k, dtype=bool)
     with np.errstate(all="ignore"):
         if model == "harmonic":
-            xc = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
-            G, rhs = _harmonic_normal(mono, xc, w)
+            mono = _monomials(phase[None, :])
+            G, rhs = _harmonic_normal(mono, d, w)
             G, rhs = G[0], rhs[0]
             params = np.swapaxes(np.linalg.solve(_ridge(G), rhs), 1, 2).copy()  # (k, 2, 3)
             params[:, :, 0] += mean
             lam = np.linalg.eigvalsh(G)
             ok &= lam[:, 0] > _RANK_TOL * np.maximum(lam[:, 2], 1e-300)
         else:
-            xh, sigma = _hartley(arr, mask, mean)
-            Q, Z, S = (m[0] for m in _projective_reduce(mono, xh, w))
-            # generalised symmetric eigenproblem S h3 = λ Q h3 by Cholesky whitening Q = L Lᵀ
-            finite = np.all(np.isfinite(Z), axis=(1, 2)) & np.all(np.isfinite(S), axis=(1, 2))
-            lamQ = np.linalg.eigvalsh(np.where(finite[:, None, None], Q, np.eye(3)))
-            ok &= finite & (lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
-            # markers already lost (no samples, < 3 distinct phases) get harmless stand-ins so that
-            # LAPACK never sees NaN; their params are replaced by the constant model below
-            Q = np.where(ok[:, None, None], Q, np.eye(3))
-            S = np.where(ok[:, None, None], S, np.eye(3))
-            Z = np.where(ok[:, None, None], Z, 0.0)
-            Li = np.linalg.inv(np.linalg.cholesky(Q))
-            lamS, y = np.linalg.eigh(Li @ S @ np.swapaxes(Li, 1, 2))
-            h3 = np.einsum("kji,kj->ki", Li, y[:, :, 0])  # L⁻ᵀ y
-            Hn = np.stack(
-                [
-                    np.einsum("kij,kj->ki", Z[:, :, :3], h3),
-                    np.einsum("kij,kj->ki", Z[:, :, 3:], h3),
-                    h3,
-                ],
-                axis=1,
-            )
-            Tinv = np.zeros((k, 3, 3))  # x̃ = T⁻¹ x̂: undo the Hartley normalisation
-            Tinv[:, 0, 0] = Tinv[:, 1, 1] = 1.0 / sigma
-            Tinv[:, :2, 2] = mean
-            Tinv[:, 2, 2] = 1.0
-            params = Tinv @ Hn
-            params /= np.maximum(np.linalg.norm(params, axis=(1, 2), keepdims=True), 1e-300)
-            params *= np.where(params[:, 2, 2] < 0.0, -1.0, 1.0)[:, None, None]
-            # λ are weighted mean squared errors in Hartley units (samples at mean distance √2):
-            # a second (near-)zero one means h3 is not unique.
-            ok &= lamS[:, 1] > _RANK_TOL
-            rho = np.hypot(params[:, 2, 0], params[:, 2, 1])
-            ok &= params[:, 2, 2] - rho > _DEPTH_RATIO * (params[:, 2, 2] + rho)
+            params, ok_p = _fit_projective(c, s, d, w, mean, cnt)
+            ok &= ok_p
         ok &= np.all(np.isfinite(params), axis=(1, 2))
         coverage = _coverage(phase[None, :], mask)
     few = cnt < MIN_SAMPLES[model]
-    still = _spread(arr, mask, mean) < still_tol
+    still = _spread_centred(d, cnt) < still_tol
     codes = np.select(
         [few, still, ~ok, coverage < min_coverage],
         [
@@ -837,10 +857,106 @@ def fit_trajectories(
         default=_code(FitStatus.OK),
     ).astype(np.int64)
     constant = few | still | ~ok
-    params = np.where(constant[:, None, None], _constant_params(model, mean), params)
-    residual = _rms(_predict_at(model, params, phase) - arr, mask)
+    if constant.any():
+        params = np.where(constant[:, None, None], _constant_params(model, mean), params)
+    residual = _rms_rows(_predict_cs(model, params, c, s), arr, w, cnt)
     residual = np.where(np.isfinite(residual), residual, 0.0)
     return _make_fit(model, omega, tr, params, residual, cnt, coverage, codes)
+
+
+def _fit_projective(
+    c: FloatArray, s: FloatArray, d: FloatArray, w: FloatArray, mean: FloatArray,
+    cnt: NDArray[np.int64],
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Projective fit of k markers at one set of phases: params H (k, 3, 3) and rank/depth ok (k,).
+
+    ``c, s`` (n,) cosines and sines of the phases, ``d`` (k, n, 2) centred samples (0 where
+    missing), ``w`` (k, n) 0/1 weights. The single-ω case of :func:`_projective_reduce`, written
+    for one phase set: Q⁻¹ comes from the Cholesky factor the generalised eigenproblem needs
+    anyway, so no adjugate.
+    """
+    k = d.shape[0]
+    # Hartley normalisation (see _hartley): centroid 0, mean distance √2.
+    mean_dist = np.sum(np.hypot(d[..., 0], d[..., 1]), axis=1) / np.maximum(cnt, 1)
+    sigma = np.where(mean_dist > 1e-300, math.sqrt(2.0) / np.maximum(mean_dist, 1e-300), 1.0)
+    xh = d * sigma[:, None, None]  # 0 on missing rows
+    F = np.empty((k, 4, d.shape[1]))
+    F[:, 0] = w
+    F[:, 1] = xh[..., 0]
+    F[:, 2] = xh[..., 1]
+    F[:, 3] = xh[..., 0] ** 2 + xh[..., 1] ** 2
+    mono = np.empty((c.size, 6))
+    mono[:, 0] = 1.0
+    mono[:, 1] = c
+    mono[:, 2] = s
+    mono[:, 3] = c * c
+    mono[:, 4] = c * s
+    mono[:, 5] = s * s
+    mom = (F @ mono)[..., _IDX_PROJ]  # (k, 4, 3, 3): Q, X, Y, R of _projective_reduce
+    Q, X, Y, R = _ridge(mom[:, 0]), mom[:, 1], mom[:, 2], mom[:, 3]
+    lamQ = np.linalg.eigvalsh(Q)
+    ok = np.all(np.isfinite(mom), axis=(1, 2, 3)) & (
+        lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
+    eye = np.eye(3)
+    # markers already lost (no samples, < 3 distinct phases) get harmless stand-ins so that
+    # LAPACK never sees NaN or a singular matrix; their params are replaced by the constant model
+    Q = np.where(ok[:, None, None], Q, eye)
+    # generalised symmetric eigenproblem S h3 = λ Q h3 by Cholesky whitening Q = L Lᵀ
+    Li = np.linalg.inv(np.linalg.cholesky(Q))
+    LiT = np.swapaxes(Li, 1, 2)
+    XY = np.concatenate([X, Y], axis=-1)  # (k, 3, 6)
+    Z = LiT @ (Li @ XY)  # Q⁻¹ [X | Y]
+    S = R - X @ Z[..., :3] - Y @ Z[..., 3:]
+    S = 0.5 * (S + np.swapaxes(S, 1, 2))
+    ok &= np.all(np.isfinite(Z), axis=(1, 2)) & np.all(np.isfinite(S), axis=(1, 2))
+    S = np.where(ok[:, None, None], S, eye)
+    lamS, y = np.linalg.eigh(Li @ S @ LiT)
+    h3 = (LiT @ y[:, :, :1])[..., 0]  # L⁻ᵀ y
+    Hn = np.empty((k, 3, 3))
+    Hn[:, :2] = np.einsum("kiaj,kj->kai", Z.reshape(k, 3, 2, 3), h3)  # Q⁻¹X h3, Q⁻¹Y h3
+    Hn[:, 2] = h3
+    # undo the Hartley normalisation: H = T⁻¹ Ĥ, T⁻¹ = [[1/σ, 0, mx], [0, 1/σ, my], [0, 0, 1]]
+    params = np.empty((k, 3, 3))
+    params[:, :2] = Hn[:, :2] / sigma[:, None, None] + mean[:, :, None] * Hn[:, 2:3]
+    params[:, 2] = h3
+    params /= np.maximum(np.sqrt(np.einsum("kij,kij->k", params, params)), 1e-300)[:, None, None]
+    params *= np.where(params[:, 2, 2] < 0.0, -1.0, 1.0)[:, None, None]
+    # λ are weighted mean squared errors in Hartley units (samples at mean distance √2):
+    # a second (near-)zero one means h3 is not unique.
+    ok &= lamS[:, 1] > _RANK_TOL
+    rho = np.hypot(params[:, 2, 0], params[:, 2, 1])
+    ok &= params[:, 2, 2] - rho > _DEPTH_RATIO * (params[:, 2, 2] + rho)
+    return params, ok
+
+
+def _spread_centred(d: FloatArray, cnt: NDArray[np.int64]) -> FloatArray:
+    """:func:`_spread` of centred samples ``d`` (k, n, 2), 0 on missing rows."""
+    n = np.maximum(cnt, 1)
+    sxx = np.sum(d[..., 0] * d[..., 0], axis=1) / n
+    syy = np.sum(d[..., 1] * d[..., 1], axis=1) / n
+    sxy = np.sum(d[..., 0] * d[..., 1], axis=1) / n
+    lam = 0.5 * (sxx + syy) + np.sqrt(0.25 * (sxx - syy) ** 2 + sxy**2)
+    return np.sqrt(np.maximum(lam, 0.0))
+
+
+def _predict_cs(model: AnyModel, params: FloatArray, c: FloatArray, s: FloatArray) -> FloatArray:
+    """Predictions (k, 2, n) (coordinate-major) of params (k, ·, 3) at phases with cos c, sin s."""
+    U = np.empty((3, c.size))
+    if model == "projective":
+        U[0], U[1], U[2] = c, s, 1.0
+        p = params @ U
+        with np.errstate(all="ignore"):
+            return p[:, :2] / p[:, 2:3]
+    U[0], U[1], U[2] = 1.0, c, s
+    return params @ U
+
+
+def _rms_rows(pred: FloatArray, arr: FloatArray, w: FloatArray, cnt: NDArray[np.int64]
+              ) -> FloatArray:
+    """Per-marker RMS over valid samples (k,) of ``pred`` (k, 2, n) - ``arr`` (k, n, 2)."""
+    e = pred - np.swapaxes(arr, 1, 2)
+    sq = np.where(w > 0.0, e[:, 0] ** 2 + e[:, 1] ** 2, 0.0)
+    return np.sqrt(np.sum(sq, axis=1) / np.maximum(cnt, 1))
 
 
 def static_fit(t: ArrayLike, xy: ArrayLike) -> TrajectoryFit:
@@ -907,19 +1023,32 @@ class _Objective:
         seen = mask.any(axis=0)
         self.tc = t - (np.mean(t[seen]) if seen.any() else 0.0)  # phase origin is irrelevant
         mean, cnt = _masked_mean(arr, mask)
-        self.w = mask.astype(float)
+        w = mask.astype(float)
         self.n_total = max(int(mask.sum()), 1)
+        k, n = mask.shape
         if model == "harmonic":
-            self.x = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
-            self.ss = float(np.sum(self.x * self.x))
-            self.weight = np.ones(arr.shape[0])
+            x = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+            self.ss = float(np.sum(x * x))
+            self.weight = np.ones(k)
+            F = [w, x[..., 0], x[..., 1]]  # x is 0 on missing rows: x·w = x
         else:
-            self.x, sigma = _hartley(arr, mask, mean)
+            x, sigma = _hartley(arr, mask, mean)
             self.weight = cnt / sigma / sigma  # not / σ²: σ ~ 1e200 for a still marker would overflow
-            self.ms0 = np.sum(self.x * self.x, axis=(1, 2)) / np.maximum(cnt, 1)
-        # bound the batch: (g, n, 6) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
-        self.chunk = max(1, min(8192 // max(arr.shape[0], 1), 32768 // max(t.size, 1)))
+            self.ms0 = np.sum(x * x, axis=(1, 2)) / np.maximum(cnt, 1)
+            F = [w, x[..., 0], x[..., 1], np.sum(x * x, axis=-1)]
+        # The per-sample weights do not depend on ω: lay them out once as (n, k·f) so that the
+        # moments of every ω, marker and weight are one GEMM per call.
+        self.n_weights = len(F)
+        self.F = np.ascontiguousarray(np.stack(F, axis=-1).transpose(1, 0, 2).reshape(n, -1))
+        # bound the batch: (g, 6, n) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
+        self.chunk = max(1, min(8192 // max(k, 1), 32768 // max(t.size, 1)))
         self.n_evaluations = 0
+
+    def _moments(self, mono: FloatArray) -> FloatArray:
+        """``Σ_n F[n, k, f] mono[g, m, n]`` -> (g, k, f, 6) for monomials (g, 6, n)."""
+        g, _, n = mono.shape
+        mom = (mono.reshape(g * 6, n) @ self.F).reshape(g, 6, -1, self.n_weights)
+        return mom.transpose(0, 2, 3, 1)
 
     def __call__(self, omegas: ArrayLike) -> FloatArray:
         om = np.atleast_1d(np.asarray(omegas, dtype=float))
@@ -927,15 +1056,15 @@ class _Objective:
         out = np.empty(om.size)
         with np.errstate(all="ignore"):
             for i in range(0, om.size, self.chunk):  # loop over chunks only, each fully batched
-                mono = _grid_monomials(om[i : i + self.chunk], self.tc)
+                mom = self._moments(_grid_monomials(om[i : i + self.chunk], self.tc))
                 if self.model == "harmonic":
-                    G, rhs = _harmonic_normal(mono, self.x, self.w)
+                    # normal equations G = Σ w b bᵀ, rhs = Σ w b (x - mean)ᵀ, b = [1, cos, sin]
+                    G, rhs = mom[:, :, 0][..., _IDX_HARM], np.swapaxes(mom[:, :, 1:, :3], -1, -2)
                     adj, det = _adj3(_ridge(G))
                     fit = np.sum(rhs * (adj @ rhs), axis=(-1, -2)) / det  # tr(rhsᵀ G⁻¹ rhs)
                     tot = self.ss - np.sum(fit, axis=1)
                 else:
-                    Q, _, S = _projective_reduce(mono, self.x, self.w)
-                    adj, det = _adj3(Q)
+                    Q, adj, det, S = _projective_reduce(mom)
                     lam = np.maximum(_eig3_min((adj @ S) / det[..., None, None]), 0.0)  # eig(Q⁻¹S)
                     # Fewer than 3 distinct phases (ω at a multiple of Nyquist): Q is singular, h3
                     # can put every sample at w = 0 and λ -> 0. Score such ω as "no fit" instead:

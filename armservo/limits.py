@@ -19,6 +19,7 @@ deceleration the acceleration limit allows: acceleration limits are never exceed
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,8 @@ class VelocityBounds:
 
     def clip(self, qdot: ArrayLike) -> FloatArray:
         """Project a velocity onto the bounds."""
-        return np.clip(np.asarray(qdot, dtype=float), self.lb, self.ub)
+        # min(max(.)) is np.clip's definition, without its per-call dispatch overhead
+        return np.minimum(np.maximum(np.asarray(qdot, dtype=float), self.lb), self.ub)
 
     def rest_command(self) -> FloatArray:
         """The admissible velocity closest to zero: the arm decelerates to rest."""
@@ -84,6 +86,18 @@ class JointLimits:
         # A margin larger than half the range would invert the interval: cap it.
         self.margin = np.minimum(float(position_margin), 0.25 * (self.q_max - self.q_min))
         self.gain = float(position_gain)
+        self._hi = self.q_max - self.margin  # the limits the margin leaves [rad]
+        self._lo = self.q_min + self.margin
+        self._tick_dt = math.nan
+        self._tick_constants = (self.a_max, self.a_max, self.a_max)
+
+    def _tick(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``a·dt``, the braking reserve ``a·dt²/8`` and ``a·dt²`` (n,), cached for the last dt."""
+        if dt != self._tick_dt:
+            adt = self.a_max * dt
+            self._tick_constants = (adt, 0.125 * adt * dt, adt * dt)
+            self._tick_dt = dt
+        return self._tick_constants
 
     def _braking(self, distance: FloatArray, dt: float) -> FloatArray:
         """Largest speed toward a limit ``distance`` [rad] away that still stops in time."""
@@ -103,26 +117,33 @@ class JointLimits:
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qdot_prev, dtype=float)
-        d_hi = self.q_max - self.margin - q
-        d_lo = q - (self.q_min + self.margin)
-        ub = np.where(d_hi > 0, np.minimum(self.gain * d_hi / dt, self._braking(d_hi, dt)),
-                      self.gain * d_hi / dt)
-        lb = np.where(d_lo > 0, -np.minimum(self.gain * d_lo / dt, self._braking(d_lo, dt)),
-                      -self.gain * d_lo / dt)
-        ub = np.clip(ub, -self.v_max, self.v_max)
-        lb = np.clip(lb, -self.v_max, self.v_max)
+        adt, reserve, adt_dt = self._tick(dt)
+        # Row 0: distance to the upper limit, row 1: to the lower one; both rows take the same
+        # per-joint formula, so it runs once on the (2, n) stack.
+        D = np.empty((2, q.shape[0]))
+        np.subtract(self._hi, q, out=D[0])
+        np.subtract(q, self._lo, out=D[1])
+        lin = self.gain * D / dt
+        brake = adt * (np.sqrt(0.25 + 2.0 * np.maximum(D - reserve, 0.0) / adt_dt) - 0.5)
+        lim = np.where(D > 0, np.minimum(lin, brake), lin)
+        v = self.v_max
+        ub = np.minimum(np.maximum(lim[0], -v), v)
+        lb = np.minimum(np.maximum(-lim[1], -v), v)
         crossed = lb > ub
-        mid = 0.5 * (lb + ub)
-        lb = np.where(crossed, mid, lb)
-        ub = np.where(crossed, mid, ub)
+        if crossed.any():
+            mid = 0.5 * (lb + ub)
+            lb = np.where(crossed, mid, lb)
+            ub = np.where(crossed, mid, ub)
 
-        la = qd - self.a_max * dt
-        ua = qd + self.a_max * dt
+        step = self.a_max * dt
+        la = qd - step
+        ua = qd + step
         lo = np.maximum(lb, la)
         hi = np.minimum(ub, ua)
         # Intervals that miss each other: decelerate as hard as allowed toward the safe set.
         too_fast_up = la > ub
         too_fast_down = ua < lb
-        lo = np.where(too_fast_up, la, np.where(too_fast_down, ua, lo))
-        hi = np.where(too_fast_up, la, np.where(too_fast_down, ua, hi))
+        if too_fast_up.any() or too_fast_down.any():
+            lo = np.where(too_fast_up, la, np.where(too_fast_down, ua, lo))
+            hi = np.where(too_fast_up, la, np.where(too_fast_down, ua, hi))
         return VelocityBounds(lo, hi)

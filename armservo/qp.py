@@ -92,7 +92,9 @@ class QPSolver:
         n: number of variables.
         solver: ``"osqp"`` (persistent warm-started workspace) or any name in
             ``qpsolvers.available_solvers``.
-        eps: absolute and relative tolerance for OSQP.
+        eps: absolute and relative tolerance of the iterative backends (OSQP; ProxQP's
+            absolute tolerance): at qpsolvers' defaults ProxQP's answers leave the bounds by
+            up to ~1e-5, more than the 1e-6 a solution may violate them by.
 
     Raises:
         ValueError: unknown or uninstalled solver (the message lists the available ones).
@@ -113,6 +115,8 @@ class QPSolver:
         self._rows, self._cols = rows[order], cols[order]
         # bound-violation tolerance before a solution counts as failed
         self._tol = 1e-6
+        self._options: dict[str, float] = (
+            {"eps_abs": self.eps, "eps_rel": 0.0} if solver == "proxqp" else {})
 
     def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
                     ) -> tuple[FloatArray | None, str]:
@@ -159,27 +163,27 @@ class QPSolver:
         H = np.asarray(H, dtype=float)
         g = np.asarray(g, dtype=float)
         lb, ub = bounds.lb, bounds.ub
-        fallback = bounds.rest_command()
-        if not (np.all(np.isfinite(H)) and np.all(np.isfinite(g))):
-            return QPResult(fallback, QPStatus.FAILED, "non-finite cost")
+        # (the fallback, bounds.rest_command(), is only built when a solve fails)
+        if not (np.isfinite(H).all() and np.isfinite(g).all()):
+            return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")
         try:
             if self.solver == "osqp":
                 x, detail = self._solve_osqp(H, g, lb, ub)
             else:
-                x = qpsolvers.solve_qp(0.5 * (H + H.T), g, lb=lb, ub=ub, solver=self.solver)
+                x = qpsolvers.solve_qp(0.5 * (H + H.T), g, lb=lb, ub=ub, solver=self.solver,
+                                       **self._options)
                 detail = "solved" if x is not None else "no solution"
         except Exception as exc:  # a backend error must not crash the control loop
             self._osqp = None  # rebuild the workspace next tick
-            return QPResult(fallback, QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
-        if x is None or x.shape != lb.shape or not np.all(np.isfinite(x)):
-            # An iterative backend may stall on an ill-conditioned H; when no bound is active
-            # the exact answer is one linear solve away.
+            return QPResult(bounds.rest_command(), QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
+        if x is None or x.shape != lb.shape or not np.isfinite(x).all():
             # An iterative backend may stall on an ill-conditioned H: solve the same box QP
             # exactly as a bounded least-squares problem before giving up.
             x_exact = self._bounded_least_squares(H, g, bounds)
             if x_exact is None:
-                return QPResult(fallback, QPStatus.FAILED, detail)
+                return QPResult(bounds.rest_command(), QPStatus.FAILED, detail)
             return QPResult(x_exact, QPStatus.SOLVED, f"{detail}; exact BVLS fallback")
-        if np.any(x < lb - self._tol) or np.any(x > ub + self._tol):
-            return QPResult(fallback, QPStatus.FAILED, f"{detail}: solution out of bounds")
+        if (x < lb - self._tol).any() or (x > ub + self._tol).any():
+            return QPResult(bounds.rest_command(), QPStatus.FAILED,
+                            f"{detail}: solution out of bounds")
         return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)

@@ -173,6 +173,11 @@ class VisualServo:
         self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,
                                   position_margin=position_margin, velocity_scale=velocity_scale)
         self.qp = QPSolver(arm.nv, solver)
+        # pixel <-> normalised conversion of Camera.to_normalized / to_pixels, without
+        # re-validating arrays this class has already checked
+        self._cxy = np.array([camera.cx, camera.cy])
+        self._fxy = np.array([camera.fx, camera.fy])
+        self._size = np.array([float(camera.width), float(camera.height)])
         self.reset()
 
     def reset(self) -> None:
@@ -191,15 +196,15 @@ class VisualServo:
         """The command returned by the previous step [rad/s]."""
         return self._qdot_prev.copy()
 
-    def _clean_pixels(self, pixels: ArrayLike) -> FloatArray:
+    def _clean_pixels(self, pixels: ArrayLike) -> tuple[FloatArray, int]:
+        """(k, 2) pixels [px] with unusable rows set to NaN, and the number of usable rows."""
         p = as_points(pixels, 2, "pixels", rows=self.k).copy()
         # Non-finite or absurd coordinates are treated as unseen markers, never as data.
-        w, h = self.camera.width, self.camera.height
+        # (|p - centre| <= 2·size is False for NaN and inf too.)
         with np.errstate(invalid="ignore"):
-            bad = ~np.all(np.isfinite(p), axis=1) | (np.abs(p[:, 0] - 0.5 * w) > 2 * w) | (
-                np.abs(p[:, 1] - 0.5 * h) > 2 * h)
-        p[bad] = np.nan
-        return p
+            good = np.all(np.abs(p - 0.5 * self._size) <= 2 * self._size, axis=1)
+        p[~good] = np.nan
+        return p, int(np.count_nonzero(good))
 
     def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, n_visible: int
               ) -> ServoOutput:
@@ -224,10 +229,10 @@ class VisualServo:
             return ServoOutput(t, qdot, status, LawStatus.NOT_RUN, np.zeros(0), math.nan,
                                n_visible, twist, nan, detail)
         res = law.residual[np.all(np.isfinite(law.residual), axis=1)]
-        scale = np.array([self.camera.fx, self.camera.fy])
-        img_err = float(np.sqrt(np.mean(np.sum((res * scale) ** 2, axis=1)))) if len(res) else math.nan
+        img_err = float(np.sqrt(np.mean(np.sum((res * self._fxy) ** 2, axis=1)))) if len(res) \
+            else math.nan
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
-                           self.camera.to_pixels(law.features), detail, law.info)
+                           law.features * self._fxy + self._cxy, detail, law.info)
 
     def step(self, t: float, q: ArrayLike, pixels: ArrayLike) -> ServoOutput:
         """One camera frame.
@@ -245,8 +250,7 @@ class VisualServo:
                 joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
         """
         q_arr = as_vector(q, self.arm.nq, "q", finite=False).copy()
-        px = self._clean_pixels(pixels)
-        n_visible = int(np.all(np.isfinite(px), axis=1).sum())
+        px, n_visible = self._clean_pixels(pixels)
         try:
             t = float(t)
         except (TypeError, ValueError):
@@ -259,7 +263,7 @@ class VisualServo:
         self._q_prev = q_arr.copy()
 
         pose, Jc = self.arm.camera_kinematics(q_arr)
-        inp = LawInput(t, self.camera.to_normalized(px), self.desired, self.depth, pose, q_arr)
+        inp = LawInput(t, (px - self._cxy) / self._fxy, self.desired, self.depth, pose, q_arr)
         bounds = self.limits.bounds(q_arr, self._qdot_prev, self.dt)
         if self.mode == "stop_and_go":
             law = self._stop_and_go_task(inp)
@@ -309,7 +313,9 @@ class VisualServo:
 
     def _nullspace(self, J: FloatArray) -> FloatArray:
         """Orthonormal basis (r, n) of the null space of the task Jacobian."""
-        _, S, Vt = np.linalg.svd(J, full_matrices=True)
+        # Only Vt is needed: the thin SVD has it whole (n x n) when J has at least n rows, and
+        # skips the (m x m) U of the full one.
+        _, S, Vt = np.linalg.svd(J, full_matrices=J.shape[0] < J.shape[1])
         rank = int(np.sum(1e-6 * max(S[0], 1e-12) < S)) if S.size else 0
         return Vt[rank:]
 

@@ -237,7 +237,8 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
     - ``unsafe``: a position limit violated, a non-finite command, or |q̇| or |q̈| above its
       limit (round-off tolerance 1e-6);
     - ``qp_failed``: the QP failed on some tick and the run did not converge;
-    - ``lost_target``: no marker seen on the last tick;
+    - ``lost_target``: no marker seen over the final window (one revolution; a face spinning
+      about an axis across the view is unseen for half of each turn, which is not lost);
     - ``no_task``: the servo never acted (every tick held or observed);
     - ``late``: converged less than ``SETTLE_S`` before the end;
     - ``unsettled``: ends within 1 cm / 1° but did not stay there;
@@ -256,7 +257,8 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
     statuses = set(log.status)
     if "qp_failed" in statuses:
         return False, "qp_failed"
-    if log.outputs[-1].n_visible == 0:
+    t_end = log.outputs[-1].t
+    if not any(o.n_visible for o in log.outputs if o.t >= t_end - m.window_s):
         return False, "lost_target"
     if not statuses & {"ok", "still_target"}:
         return False, "no_task"

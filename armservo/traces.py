@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -36,6 +36,12 @@ FloatArray = NDArray[np.float64]
 class TraceBuffer:
     """Ring buffer of the last ``capacity`` frames: timestamps, normalised points, camera poses.
 
+    Every frame is written twice, at slots ``i`` and ``i + capacity`` of arrays twice as long,
+    so that the newest n frames are always one contiguous slice, oldest first: windows are
+    views, never gathers. Each observation is also stored as its viewing ray in the world frame,
+    ``R_j [x, y, 1]ᵀ``, computed once at capture, so that ego-motion compensation of a window
+    is one (n·k, 3) x (3, 3) product instead of one pose product per sample.
+
     Args:
         k: number of markers.
         capacity: frames kept at most.
@@ -46,12 +52,13 @@ class TraceBuffer:
             raise ValueError("capacity must be >= 2 frames")
         self.k = int(k)
         self.capacity = int(capacity)
-        self._t = np.zeros(capacity)
-        self._xy = np.full((capacity, k, 2), np.nan)
-        self._R = np.zeros((capacity, 3, 3))
-        self._p = np.zeros((capacity, 3))
+        c2 = 2 * self.capacity
+        self._t = np.zeros(c2)
+        self._xy = np.full((self.k, c2, 2), np.nan)  # marker-major: the fits reduce over samples
+        self._ray = np.full((self.k, c2, 3), np.nan)  # world-frame ray R_j [x, y, 1] per sample
+        self._p = np.zeros((c2, 3))
         self._n = 0
-        self._head = 0  # next slot to write
+        self._head = 0  # next slot to write, in [0, capacity)
 
     def __len__(self) -> int:
         return self._n
@@ -63,29 +70,43 @@ class TraceBuffer:
 
     def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
         """Store one frame: time [s], (k, 2) normalised points (NaN rows unseen), world <- camera."""
-        i = self._head
-        self._t[i] = t
-        self._xy[i] = xy
-        self._R[i] = camera_pose.rotation
-        self._p[i] = camera_pose.translation
+        i, j = self._head, self._head + self.capacity
+        xy = np.asarray(xy, dtype=float)
+        R = np.asarray(camera_pose.rotation)
+        p = np.asarray(camera_pose.translation)
+        # R [x, y, 1]ᵀ as rows: x R[:, 0] + y R[:, 1] + R[:, 2] (NaN rows stay NaN)
+        ray = xy @ R[:, :2].T + R[:, 2]
+        self._t[i] = self._t[j] = t
+        self._xy[:, i] = self._xy[:, j] = xy
+        self._ray[:, i] = self._ray[:, j] = ray
+        self._p[i] = self._p[j] = p
         self._head = (i + 1) % self.capacity
         self._n = min(self._n + 1, self.capacity)
 
-    def _order(self, last: int | None) -> NDArray[np.int64]:
-        n = self._n if last is None else min(int(last), self._n)
-        return (self._head - n + np.arange(n)) % self.capacity
+    def _slice(self, last: int | None) -> slice:
+        """Slots of the newest ``last`` frames (default all), oldest first, as one slice."""
+        n = self._n if last is None else max(min(int(last), self._n), 0)
+        end = self._head + self.capacity
+        return slice(end - n, end)
 
     def distances(self, position: FloatArray, last: int | None = None) -> FloatArray:
         """Distance [m] of each stored camera position (n,), oldest first, to ``position``."""
-        return np.linalg.norm(self._p[self._order(last)] - np.asarray(position), axis=1)
+        return np.linalg.norm(self._p[self._slice(last)] - np.asarray(position), axis=1)
 
     def times(self, last: int | None = None) -> FloatArray:
         """Timestamps (n,) oldest first, of the newest ``last`` frames (default all)."""
-        return self._t[self._order(last)]
+        return self._t[self._slice(last)].copy()
 
     def raw(self, last: int | None = None) -> FloatArray:
         """Stored points (k, n, 2) as observed, oldest first."""
-        return np.swapaxes(self._xy[self._order(last)], 0, 1)
+        return self._xy[:, self._slice(last)].copy()
+
+    def newest_seen(self) -> bool:
+        """True if some marker was seen in the newest frame (False when empty)."""
+        if self._n == 0:
+            return False
+        xy = self._xy[:, self._head + self.capacity - 1]
+        return bool(np.isfinite(xy).all(axis=1).any())
 
     def compensated(self, camera_pose: pin.SE3, depth: float | FloatArray,
                     last: int | None = None) -> FloatArray:
@@ -95,21 +116,17 @@ class TraceBuffer:
         own capture pose and projected into ``camera_pose``. Points that would land behind the
         camera become NaN.
         """
-        idx = self._order(last)
-        xy = self._xy[idx]  # (n, k, 2)
+        s = self._slice(last)
         Z = np.asarray(depth, dtype=float)
-        Z = Z.T[:, :, None] if Z.ndim == 2 else Z
-        ray = np.concatenate([xy, np.ones((*xy.shape[:2], 1))], axis=2) * Z  # (n, k, 3)
-        # Relative pose of each capture camera in the current one: R_rel = R_nowᵀ R_j,
-        # p_rel = R_nowᵀ (p_j - p_now).
-        Rn = np.asarray(camera_pose.rotation)
-        R_rel = np.einsum("ji,njk->nik", Rn, self._R[idx])
-        p_rel = (self._p[idx] - np.asarray(camera_pose.translation)) @ Rn
-        X = np.einsum("nij,nkj->nki", R_rel, ray) + p_rel[:, None, :]
+        # X_w = Z R_j [x, y, 1]ᵀ + p_j; as rows X_c = (X_w - p_now) R_now.
+        Xw = self._ray[:, s] * (Z[:, :, None] if Z.ndim == 2 else Z)
+        Xw += self._p[s] - np.asarray(camera_pose.translation)
+        X = (Xw.reshape(-1, 3) @ np.asarray(camera_pose.rotation)).reshape(Xw.shape)  # one GEMM
+        z = X[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            out = X[..., :2] / X[..., 2:3]
-        out[X[..., 2] <= 1e-6] = np.nan
-        return np.swapaxes(out, 0, 1)
+            out = X[..., :2] / z[..., None]
+        out[z <= 1e-6] = np.nan
+        return out
 
 
 class TraceStatus(str, enum.Enum):
@@ -225,10 +242,13 @@ class TraceEstimator:
         self._still = False
         self._fit_prev: TrajectoryFit | None = None
         self._ref_phase: float | None = None
+        self._pending: TraceEstimate | None = None  # last untrusted estimate, before ω is known
+        self._since_search = 0
 
     def reset(self) -> None:
         """Forget all samples and the rate estimate."""
         self.buffer.clear()
+        self._pending = None
         self._omega = None
         self._omega_hint = None
         self._still = False
@@ -240,6 +260,7 @@ class TraceEstimator:
         new window must again span ``min_revolutions`` before ω is trusted."""
         self.buffer.clear()
         self._fit_prev = None
+        self._pending = None
         if self._omega is not None:
             self._omega_hint = self._omega
         self._omega = None
@@ -311,7 +332,23 @@ class TraceEstimator:
         return None
 
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
-        """Fit the traces as seen from ``camera_pose`` (the current camera)."""
+        """Fit the traces as seen from ``camera_pose`` (the current camera).
+
+        Until ω is trusted, the search over the whole (growing) history runs every
+        ``omega_update_s`` only, as once ω is known: between searches the last untrusted
+        estimate stands. Trust comes from the span observed, which a frame barely changes,
+        and a search every frame made a slow target's first revolution cost O(history²).
+        """
+        if self._pending is not None and self._since_search + 1 < self.local_every:
+            self._since_search += 1
+            return replace(self._pending, n_frames=len(self.buffer))
+        self._since_search = 0
+        est = self._estimate(camera_pose, depth)
+        self._pending = est if self._omega is None and not self._still and \
+            est.status is not TraceStatus.OK else None
+        return est
+
+    def _estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         n = len(self.buffer)
         none = np.zeros(self.k, dtype=bool)
         if n < self.min_frames:
@@ -324,15 +361,17 @@ class TraceEstimator:
         # even for markers seen half a turn only), the trajectories on a short one (less
         # compensation error while the camera moves). Before ω is known, use all the history.
         last = self._frames_for(self._omega, self.omega_window_revolutions) if self._omega else None
-        t, xy = self._window(camera_pose, depth, last)
-        span = float(t[-1] - t[0])
-        fresh = bool(np.any(np.all(np.isfinite(self.buffer.raw(1)), axis=2)))
+        fresh = self.buffer.newest_seen()
         self._since_local += 1
+        xy: FloatArray | None
         if self._omega and (not fresh or self._since_local < self.local_every):
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
-            # keep it and only refit the trajectories.
+            # keep it and only refit the trajectories. The long window is only needed by the
+            # ω search: here its times alone give n_frames and span.
+            t, xy = self.buffer.times(last), None
             est = OmegaEstimate(self._omega, 0.0, FitStatus.OK, 0)
         else:
+            t, xy = self._window(camera_pose, depth, last)
             self._since_local = 0
             # Track ω locally every frame; search the whole band now and then (and at once
             # when the local minimum leaves its bracket), which catches a wrong warm start.
@@ -346,7 +385,9 @@ class TraceEstimator:
                                  min_coverage=self.min_coverage, local_only=local)
             if not local:
                 self._since_global = 0
+        span = float(t[-1] - t[0])
         if est.status is FitStatus.STILL:
+            assert xy is not None  # only the ω search reports STILL
             # Still means: seen, well, for a while. Count the frames in which enough markers
             # were seen; a target that was seen spinning must be watched for half a turn, since
             # near a face's visibility edge a marker barely moves in the image.
@@ -362,19 +403,23 @@ class TraceEstimator:
         if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
         omega = est.omega
-        # An arc of a circle fits many rates: trust ω only once the window spans enough of a
-        # revolution at that rate, or at the earlier trusted rate if slower (a short window can
-        # favour a wrong, faster rate that would pass the test by itself).
-        slowest = min(omega, self._omega_hint) if self._omega_hint else omega
-        seen = np.flatnonzero(np.any(np.all(np.isfinite(xy), axis=2), axis=0))
-        # time over which something was seen: frames seeing nothing do not count
-        observed = float(t[seen[-1]] - t[seen[0]]) if seen.size > 1 else 0.0
-        if self._omega is None and observed * slowest < 2 * math.pi * self.min_revolutions:
-            return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
+        if self._omega is None:
+            assert xy is not None  # no ω yet: the search ran on this window
+            # An arc of a circle fits many rates: trust ω only once the window spans enough of
+            # a revolution at that rate, or at the earlier trusted rate if slower (a short
+            # window can favour a wrong, faster rate that would pass the test by itself).
+            slowest = min(omega, self._omega_hint) if self._omega_hint else omega
+            seen = np.flatnonzero(np.any(np.all(np.isfinite(xy), axis=2), axis=0))
+            # time over which something was seen: frames seeing nothing do not count
+            observed = float(t[seen[-1]] - t[seen[0]]) if seen.size > 1 else 0.0
+            if observed * slowest < 2 * math.pi * self.min_revolutions:
+                return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
         if need < len(t):
             t, xy = self._window(camera_pose, depth, need)
             span = float(t[-1] - t[0])
+        elif xy is None:
+            t, xy = self._window(camera_pose, depth, last)
         fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
                                min_coverage=self.min_coverage, still_tol=self.still_tol)
         valid = fit.valid.copy()

@@ -135,8 +135,11 @@ def _metrics(**kw: float) -> Metrics:
     return Metrics(**(base | kw))
 
 
-def _log(statuses: tuple[str, ...] = ("ok",), n_visible: int = 4) -> Any:
-    return SimpleNamespace(status=statuses, outputs=(SimpleNamespace(n_visible=n_visible),))
+def _log(statuses: tuple[str, ...] = ("ok",), n_visible: tuple[int, ...] = (4, 0)) -> Any:
+    """A log whose last two ticks (t = 23 s, 29 s; final window 6 s) saw ``n_visible``."""
+    outs = tuple(SimpleNamespace(t=t, n_visible=n) for t, n in zip((23.0, 29.0), n_visible,
+                                                                    strict=True))
+    return SimpleNamespace(status=statuses, outputs=outs)
 
 
 @pytest.mark.parametrize(("metrics", "log", "expected"), [
@@ -146,7 +149,10 @@ def _log(statuses: tuple[str, ...] = ("ok",), n_visible: int = 4) -> Any:
     (_metrics(max_qdot_ratio=1.01), _log(), (False, "unsafe")),
     (_metrics(max_qddot_ratio=1.01), _log(), (False, "unsafe")),
     (_metrics(convergence_time_s=math.nan), _log(("ok", "qp_failed")), (False, "qp_failed")),
-    (_metrics(convergence_time_s=math.nan), _log(n_visible=0), (False, "lost_target")),
+    (_metrics(convergence_time_s=math.nan), _log(n_visible=(4, 0)), (False, "unsettled")),
+    (_metrics(convergence_time_s=math.nan), _log(n_visible=(0, 0)), (False, "lost_target")),
+    (_metrics(convergence_time_s=math.nan, window_s=5.0), _log(n_visible=(4, 0)),
+     (False, "lost_target")),
     (_metrics(convergence_time_s=math.nan), _log(("hold", "observing")), (False, "no_task")),
     (_metrics(convergence_time_s=27.0), _log(), (False, "late")),
     (_metrics(convergence_time_s=math.nan), _log(), (False, "unsettled")),

@@ -141,3 +141,34 @@ def test_bad_estimator_options_raise() -> None:
         TraceEstimator(3, FPS, model="conic")
     with pytest.raises(ValueError):
         TraceEstimator(3, 0.0)
+
+
+def test_before_omega_is_trusted_the_search_runs_every_update_period(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The untrusted search over the whole growing history runs every ``omega_update_s``
+    (0.2 s: every 6th frame at 30 fps), not every frame; the estimate in between is the last
+    one, with the frame count kept current."""
+    import armservo.traces as traces
+
+    calls: list[int] = []
+    real = traces.estimate_omega
+
+    def counting(t: np.ndarray, *a: object, **k: object) -> object:
+        calls.append(len(t))
+        return real(t, *a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(traces, "estimate_omega", counting)
+    rate = 0.8
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    t = np.arange(0, 4.0, 1 / FPS)  # 0.5 rev: never trusted
+    pts = circle_points(t, rate)
+    out = []
+    for i, ti in enumerate(t):
+        est.push(ti, project(pts[i], cam), cam)
+        out.append(est.estimate(cam, 0.5))
+    assert all(o.status is TraceStatus.WAITING for o in out)
+    assert [o.n_frames for o in out] == list(range(1, len(t) + 1))
+    searching = len(t) - est.min_frames
+    assert searching / 6 - 1 <= len(calls) <= searching / 6 + 1
+    assert np.all(np.diff(calls) == 6)

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from armservo.fits import trajectory_points
 from armservo.interaction import point_interaction
 from armservo.laws.base import LawInput, LawOutput, LawStatus
 from armservo.laws.trajectory import TrajectoryLaw
@@ -43,12 +44,13 @@ def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
     tau = float(taus[int(np.argmin(cost))])
     step_max = 2 * np.pi / grid
     for _ in range(iterations):
-        r = predict(np.array([tau]))[:, 0, :] - desired
-        d = tangent(np.array([tau]))[:, 0, :]
-        g, h = float(np.sum(r * d)), float(np.sum(d * d))
+        at = np.array([tau])
+        r = predict(at)[:, 0, :] - desired
+        d = tangent(at)[:, 0, :]
+        g, h = float(np.vdot(r, d)), float(np.vdot(d, d))
         if h <= 1e-300:
             break
-        tau -= float(np.clip(g / h, -step_max, step_max))
+        tau -= min(max(g / h, -step_max), step_max)
     return tau % (2 * np.pi)
 
 
@@ -102,11 +104,27 @@ class PhaseLaw(TrajectoryLaw):
         v = est.valid
         s_star = inp.desired[v]
 
+        # align_phase and phase_task ask for the prediction and then the tangent at the same
+        # phase: evaluate both at once, on the valid markers only, and keep the last result.
+        # (The grid search asks for predictions alone.)
+        params = fit.params[v]
+        last_tau: np.ndarray | None = None
+        last: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
+
+        def evaluate(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            nonlocal last_tau, last
+            if last_tau is None or last_tau.shape != tau.shape or not (last_tau == tau).all():
+                last_tau = tau.copy()
+                last = trajectory_points(fit.model, params, tau, tangent=tau.size == 1)
+            return last
+
         def predict(tau: np.ndarray) -> np.ndarray:
-            return fit.predict(tau)[v]
+            return evaluate(tau)[0]
 
         def tangent(tau: np.ndarray) -> np.ndarray:
-            return fit.tangent(tau)[v]
+            out = evaluate(tau)[1]
+            return out if out.shape[1] == tau.size else trajectory_points(
+                fit.model, params, tau)[1]
 
         tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid)
         k = inp.xy.shape[0]
