@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
@@ -115,7 +116,7 @@ class QPSolver:
         self._rows, self._cols = rows[order], cols[order]
         # bound-violation tolerance before a solution counts as failed
         self._tol = 1e-6
-        self._options: dict[str, float] = (
+        self._options: dict[str, Any] = (
             {"eps_abs": self.eps, "eps_rel": 0.0} if solver == "proxqp" else {})
 
     def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
