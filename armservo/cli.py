@@ -341,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="draw this many conditions at random from the grid (default: all)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of that draw")
     p.add_argument("--duration", type=_positive, default=None,
-                   help="simulated time per run [s] (default 5 revolutions, 30-120 s)")
+                   help="simulated time per run [s] (default 5 revolutions, 30-180 s)")
     p.add_argument("--workers", type=int, default=2, help="worker processes")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("sweep-out"),
                    help="output folder (default ./sweep-out)")

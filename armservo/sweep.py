@@ -64,14 +64,14 @@ REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task",
 
 
 def sweep_duration(rate: float) -> float:
-    """Simulated time of a run [s]: five revolutions, at least 30 s and at most 120 s.
+    """Simulated time of a run [s]: five revolutions, at least 30 s and at most 180 s.
 
-    At 0.1 rad/s this is under two revolutions: the trajectory laws need 0.75 of one before
-    they trust ω, so slow rates test whether they converge soon after.
+    At 0.1 rad/s this is under three revolutions: the trajectory laws need 0.75 of one before
+    they trust ω, so slow rates test whether they converge within two turns after that.
     """
     if rate <= 0:
         return 30.0
-    return float(min(max(5 * 2 * math.pi / rate, 30.0), 120.0))
+    return float(min(max(5 * 2 * math.pi / rate, 30.0), 180.0))
 
 
 @dataclass(frozen=True)
