@@ -33,6 +33,7 @@ import qpsolvers
 import armservo.laws.phase as phase_mod
 import armservo.servo as servo_mod
 import armservo.traces as traces_mod
+from armservo._blas import single_threaded_blas
 from armservo.arm import CAMERA_FRAME, Arm
 from armservo.qp import QPResult, QPSolver, QPStatus
 from armservo.scenario import make_scenario
@@ -485,26 +486,29 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
         progress, pink_progress: called after each case / each reference.
         pink: run the pink references; skipped with one message when pink is missing.
         skipped: messages about what was left out before (missing backends), kept in the report.
+
+    Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do.
     """
-    results = []
-    for case in cases:
-        res = run_case(case, ticks)
-        results.append(res)
-        if progress is not None:
-            progress(res)
-    notes = list(skipped)
-    refs: list[PinkResult] = []
-    if pink:
-        try:
-            _import_pink()
-        except PinkUnavailableError as exc:
-            notes.append(str(exc))
-        else:
-            for robot, solver in dict.fromkeys((c.robot, c.solver) for c in cases):
-                ref = pink_reference(robot, solver, ticks)
-                refs.append(ref)
-                if pink_progress is not None:
-                    pink_progress(ref)
+    with single_threaded_blas():
+        results = []
+        for case in cases:
+            res = run_case(case, ticks)
+            results.append(res)
+            if progress is not None:
+                progress(res)
+        notes = list(skipped)
+        refs: list[PinkResult] = []
+        if pink:
+            try:
+                _import_pink()
+            except PinkUnavailableError as exc:
+                notes.append(str(exc))
+            else:
+                for robot, solver in dict.fromkeys((c.robot, c.solver) for c in cases):
+                    ref = pink_reference(robot, solver, ticks)
+                    refs.append(ref)
+                    if pink_progress is not None:
+                        pink_progress(ref)
     report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes)
     if json_path is not None:
         json_path.write_text(json.dumps(report.as_dict(), indent=2))

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from armservo._blas import single_threaded_blas
 from armservo.laws import LAWS
 from armservo.robots import available_robots, load_robot_config
 from armservo.servo import ServoOutput
@@ -366,7 +367,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        with single_threaded_blas():
+            return int(args.func(args))
     except UsageError as exc:
         print(f"armservo: error: {exc}", file=sys.stderr)
         return 2

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from armservo._blas import single_threaded_blas
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
 from armservo.robots import available_robots
@@ -284,7 +285,8 @@ def compare_laws(
     if n == 1:
         results = [_run_law(*a) for a in args]
     else:
-        with ProcessPoolExecutor(max_workers=n, mp_context=_mp_context()) as pool:
+        with ProcessPoolExecutor(max_workers=n, mp_context=_mp_context(),
+                                 initializer=single_threaded_blas) as pool:
             futures = [pool.submit(_run_law, *a) for a in args]
             results = [f.result() for f in futures]
 

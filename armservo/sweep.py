@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from armservo._blas import single_threaded_blas
 from armservo.compare import AXES, DEFAULT_LAWS, MODES, STANDOFF, _check_out_dir, _mp_context
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
@@ -519,7 +520,8 @@ def run_sweep(
             for a in todo:
                 record(run_one(*a))
         else:
-            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_mp_context()) as pool:
+            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_mp_context(),
+                                     initializer=single_threaded_blas) as pool:
                 pending: set[Future[RunRecord]] = {pool.submit(run_one, *a) for a in todo}
                 while pending:
                     finished, pending = wait(pending, return_when=FIRST_COMPLETED)
