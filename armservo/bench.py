@@ -34,6 +34,7 @@ import armservo.laws.phase as phase_mod
 import armservo.servo as servo_mod
 import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
+from armservo._io import json_safe
 from armservo.arm import CAMERA_FRAME, Arm
 from armservo.qp import QPResult, QPSolver, QPStatus
 from armservo.scenario import make_scenario
@@ -511,5 +512,5 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
                         pink_progress(ref)
     report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes)
     if json_path is not None:
-        json_path.write_text(json.dumps(report.as_dict(), indent=2))
+        json_path.write_text(json.dumps(json_safe(report.as_dict()), indent=2))
     return report

@@ -182,7 +182,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               f"p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
 
     report = run_bench(cases, args.ticks, args.json, progress, pink=not args.no_pink,
-                       pink_progress=pink_progress)
+                       pink_progress=pink_progress, skipped=skipped)
     for note in report.skipped[len(skipped):]:
         print(f"armservo bench: {note}", file=sys.stderr)
     print()
@@ -223,8 +223,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                          duration=args.duration)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if args.workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {args.workers}")
     print(f"{len(plan.conditions())} conditions x {len(plan.laws)} laws x {len(plan.modes)} "
           f"modes = {len(plan.runs())} runs, {args.workers} workers, results in {args.out}")
     t0 = time.perf_counter()
@@ -316,9 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.set_defaults(func=_cmd_bench)
 
-    from armservo.sweep import OFFSETS, SweepPlan
-
-    d = SweepPlan()
+    import armservo.sweep as sw
     p = sub.add_parser(
         "sweep", help="Monte-Carlo sweep of every law and mode: success rates, convergence times",
         description="Runs every law in every mode on conditions drawn from robots x spin axes x "
@@ -326,18 +322,18 @@ def build_parser() -> argparse.ArgumentParser:
                     "finished run is appended to OUT/runs.jsonl; running the same command again "
                     "resumes (runs already there are kept). Writes OUT/summary.md, "
                     "OUT/summary.json and OUT/sweep.png.")
-    p.add_argument("--robots", type=_csv(str), default=d.robots, help="comma-separated robots")
-    p.add_argument("--axes", type=_csv(str), default=d.axes,
+    p.add_argument("--robots", type=_csv(str), default=sw.DEFAULT_ROBOTS, help="comma-separated robots")
+    p.add_argument("--axes", type=_csv(str), default=sw.DEFAULT_AXES,
                    help=f"comma-separated spin axes ({', '.join(COMPARE_AXES)})")
-    p.add_argument("--rates", type=_csv(float), default=d.rates,
+    p.add_argument("--rates", type=_csv(float), default=sw.DEFAULT_RATES,
                    help="comma-separated spin rates [rad/s], in [0, 2]")
-    p.add_argument("--noise", type=_csv(float), default=d.noises,
+    p.add_argument("--noise", type=_csv(float), default=sw.DEFAULT_NOISES,
                    help="comma-separated pixel noise std [px], in [0, 2]")
-    p.add_argument("--offsets", type=_csv(str), default=d.offsets,
-                   help=f"comma-separated start offset classes ({', '.join(OFFSETS)})")
-    p.add_argument("--seeds", type=int, default=d.seeds, help="seeds per grid point")
-    p.add_argument("--laws", type=_law_list, default=d.laws, help="comma-separated laws")
-    p.add_argument("--modes", type=_csv(str), default=d.modes, help="comma-separated modes")
+    p.add_argument("--offsets", type=_csv(str), default=sw.DEFAULT_OFFSETS,
+                   help=f"comma-separated start offset classes ({', '.join(sw.OFFSETS)})")
+    p.add_argument("--seeds", type=int, default=1, help="seeds per grid point")
+    p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS, help="comma-separated laws")
+    p.add_argument("--modes", type=_csv(str), default=MODES, help="comma-separated modes")
     p.add_argument("--samples", type=int, default=None,
                    help="draw this many conditions at random from the grid (default: all)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of that draw")

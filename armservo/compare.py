@@ -15,10 +15,7 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 import os
-import sys
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -26,9 +23,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from armservo._blas import single_threaded_blas
+from armservo._io import check_out_dir, json_safe, mp_context
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
 from armservo.robots import available_robots
@@ -130,7 +126,7 @@ class ComparisonResult:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly summary (no logs): settings, rows, metrics; NaN as None."""
-        return _json_safe({
+        return json_safe({
             "robot": self.robot, "axis": self.axis, "rate_rad_s": self.rate, "noise_px": self.noise,
             "duration_s": self.duration, "seed": self.seed, "mode": self.mode,
             "window_s": self.window_s,
@@ -138,18 +134,6 @@ class ComparisonResult:
             "rows": [asdict(r) for r in self.rows],
             "metrics": {k: m.as_dict() for k, m in self.metrics.items()},
         })
-
-
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float | np.floating):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
 
 
 def _axis_vector(axis: str) -> tuple[float, float, float]:
@@ -180,27 +164,6 @@ def _run_law(robot: str, axis: str, rate: float, noise: float, duration: float, 
     sc = make_comparison_scenario(robot, axis, rate, seed)
     log, m = sc.run(duration, noise_px=noise, seed=noise_seed, law=law, mode=mode)
     return log, m, time.perf_counter() - t0
-
-
-def _mp_context() -> multiprocessing.context.BaseContext:
-    """Start method of the workers: ``fork`` on Linux (starts in milliseconds and works from
-    scripts without an ``if __name__ == "__main__"`` guard), the platform default elsewhere
-    (``spawn``: the calling script needs that guard)."""
-    if sys.platform.startswith("linux"):
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context()
-
-
-def _check_out_dir(out_dir: str | os.PathLike[str]) -> Path:
-    """Create ``out_dir`` if needed and check it is writable, before any long run."""
-    d = Path(out_dir)
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=d, prefix=".armservo-write-test-"):
-            pass
-    except OSError as exc:
-        raise OSError(f"cannot write to output folder {str(d)!r}: {exc.strerror or exc}") from exc
-    return d
 
 
 def _check_settings(robot: str, axis: str, rate: float, noise: float, duration: float,
@@ -277,7 +240,7 @@ def compare_laws(
     laws = tuple(laws) if not isinstance(laws, str) else laws
     _check_settings(robot, axis, rate, noise, duration, laws, mode, workers)
     rate, noise, duration = float(rate), float(noise), float(duration)
-    out = _check_out_dir(out_dir) if out_dir is not None else None
+    out = check_out_dir(out_dir) if out_dir is not None else None
     scenario = make_comparison_scenario(robot, axis, rate, seed)  # fails early, and for the plot
 
     args = [(robot, axis, rate, noise, duration, seed, noise_seed, law, mode) for law in laws]
@@ -285,7 +248,7 @@ def compare_laws(
     if n == 1:
         results = [_run_law(*a) for a in args]
     else:
-        with ProcessPoolExecutor(max_workers=n, mp_context=_mp_context(),
+        with ProcessPoolExecutor(max_workers=n, mp_context=mp_context(),
                                  initializer=single_threaded_blas) as pool:
             futures = [pool.submit(_run_law, *a) for a in args]
             results = [f.result() for f in futures]

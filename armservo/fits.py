@@ -730,16 +730,6 @@ def _projective_reduce(
     return Q, adj, det, 0.5 * (S + np.swapaxes(S, -1, -2))
 
 
-def _predict_at(model: AnyModel, params: FloatArray, phase: FloatArray) -> FloatArray:
-    """Predictions (k, n, 2) of params (k, ·, 3) at per-sample phases (n,)."""
-    c, s = np.cos(phase), np.sin(phase)
-    if model == "projective":
-        p = np.einsum("kij,jn->kni", params, np.stack([c, s, np.ones_like(c)]))
-        with np.errstate(all="ignore"):
-            return p[..., :2] / p[..., 2:3]
-    return np.einsum("kij,jn->kni", params, np.stack([np.ones_like(c), c, s]))
-
-
 def _rms(err: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
     """Per-marker RMS of the point errors (k, n, 2) over valid samples (k,)."""
     sq = np.where(mask, np.sum(err * err, axis=-1), 0.0)
@@ -894,10 +884,11 @@ def _fit_projective(
     mono[:, 5] = s * s
     mom = (F @ mono)[..., _IDX_PROJ]  # (k, 4, 3, 3): Q, X, Y, R of _projective_reduce
     Q, X, Y, R = _ridge(mom[:, 0]), mom[:, 1], mom[:, 2], mom[:, 3]
-    lamQ = np.linalg.eigvalsh(Q)
-    ok = np.all(np.isfinite(mom), axis=(1, 2, 3)) & (
-        lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
     eye = np.eye(3)
+    finite = np.all(np.isfinite(mom), axis=(1, 2, 3))
+    # (a marker with overflowing samples must not reach LAPACK: it would raise, not flag it)
+    lamQ = np.linalg.eigvalsh(np.where(finite[:, None, None], Q, eye))
+    ok = finite & (lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
     # markers already lost (no samples, < 3 distinct phases) get harmless stand-ins so that
     # LAPACK never sees NaN or a singular matrix; their params are replaced by the constant model
     Q = np.where(ok[:, None, None], Q, eye)

@@ -99,14 +99,6 @@ class JointLimits:
             self._tick_dt = dt
         return self._tick_constants
 
-    def _braking(self, distance: FloatArray, dt: float) -> FloatArray:
-        """Largest speed toward a limit ``distance`` [rad] away that still stops in time."""
-        adt = self.a_max * dt
-        # v²/2a + v·dt/2 is the stopping distance for v a whole multiple of a·dt; in between
-        # the staircase needs up to a·dt²/8 more: keep that in reserve.
-        d = np.maximum(distance - 0.125 * adt * dt, 0.0)
-        return adt * (np.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)
-
     def bounds(self, q: ArrayLike, qdot_prev: ArrayLike, dt: float) -> VelocityBounds:
         """Velocity bounds for the next tick.
 
@@ -124,6 +116,9 @@ class JointLimits:
         np.subtract(self._hi, q, out=D[0])
         np.subtract(q, self._lo, out=D[1])
         lin = self.gain * D / dt
+        # Largest speed toward a limit D away that still stops in time: v²/2a + v·dt/2 is the
+        # stopping distance for v a whole multiple of a·dt; in between the staircase needs up
+        # to a·dt²/8 more, kept in reserve.
         brake = adt * (np.sqrt(0.25 + 2.0 * np.maximum(D - reserve, 0.0) / adt_dt) - 0.5)
         lim = np.where(D > 0, np.minimum(lin, brake), lin)
         v = self.v_max
@@ -135,9 +130,8 @@ class JointLimits:
             lb = np.where(crossed, mid, lb)
             ub = np.where(crossed, mid, ub)
 
-        step = self.a_max * dt
-        la = qd - step
-        ua = qd + step
+        la = qd - adt
+        ua = qd + adt
         lo = np.maximum(lb, la)
         hi = np.minimum(ub, ua)
         # Intervals that miss each other: decelerate as hard as allowed toward the safe set.

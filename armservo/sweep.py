@@ -23,14 +23,15 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from armservo._blas import single_threaded_blas
-from armservo.compare import AXES, DEFAULT_LAWS, MODES, STANDOFF, _check_out_dir, _mp_context
+from armservo._io import check_out_dir, json_safe, mp_context
+from armservo.compare import AXES, DEFAULT_LAWS, MODES, OFFSET_DEG, OFFSET_M, STANDOFF
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
 from armservo.robots import available_robots
@@ -53,15 +54,23 @@ __all__ = [
 #: Start offset classes: (distance range [m], angle range [deg]) from the desired camera pose.
 OFFSETS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
     "near": ((0.05, 0.10), (5.0, 15.0)),
-    "far": ((0.15, 0.25), (20.0, 45.0)),
+    "far": (OFFSET_M, OFFSET_DEG),  # the law comparison's
 }
 #: A run counts as converged only if it stayed converged for this long before the end [s].
 SETTLE_S = 5.0
 #: Final camera speed [m/s] above which a run that did not converge is called oscillating.
 OSCILLATION_SPEED = 0.02
 #: Failure reasons, in the order they are checked (see :func:`classify`).
-REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task", "late", "unsettled",
+REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task", "late",
            "oscillating", "stalled")
+#: Version of what a record means (run and classification); records of another are run again.
+RECORD_VERSION = 1
+#: The default factors (also the command's defaults).
+DEFAULT_ROBOTS = ("panda", "ur5")
+DEFAULT_AXES = ("x", "y", "z", "oblique")
+DEFAULT_RATES = (0.1, 0.3, 1.0, 2.0)
+DEFAULT_NOISES = (0.0, 1.0, 2.0)
+DEFAULT_OFFSETS = ("near", "far")
 
 
 def sweep_duration(rate: float) -> float:
@@ -105,11 +114,11 @@ class SweepPlan:
         duration: simulated time per run [s]; default :func:`sweep_duration` of the rate.
     """
 
-    robots: tuple[str, ...] = ("panda", "ur5")
-    axes: tuple[str, ...] = ("x", "y", "z", "oblique")
-    rates: tuple[float, ...] = (0.1, 0.3, 1.0, 2.0)
-    noises: tuple[float, ...] = (0.0, 1.0, 2.0)
-    offsets: tuple[str, ...] = ("near", "far")
+    robots: tuple[str, ...] = DEFAULT_ROBOTS
+    axes: tuple[str, ...] = DEFAULT_AXES
+    rates: tuple[float, ...] = DEFAULT_RATES
+    noises: tuple[float, ...] = DEFAULT_NOISES
+    offsets: tuple[str, ...] = DEFAULT_OFFSETS
     seeds: int = 1
     laws: tuple[str, ...] = DEFAULT_LAWS
     modes: tuple[str, ...] = MODES
@@ -138,9 +147,12 @@ class SweepPlan:
             for v in vals:
                 if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
                     raise ValueError(f"{name} must lie in [{lo:g}, {hi:g}], got {v!r}")
-        if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            if len({f"{v:g}" for v in vals}) != len(vals):  # the run keys print them so
+                raise ValueError(f"{name} must not repeat, got {list(vals)}")
+        if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and self.seeds >= 1):
             raise ValueError(f"seeds must be an integer >= 1, got {self.seeds!r}")
-        if self.samples is not None and not (isinstance(self.samples, int) and self.samples >= 1):
+        if self.samples is not None and (isinstance(self.samples, bool) or not (
+                isinstance(self.samples, int) and self.samples >= 1)):
             raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
         if self.duration is not None and not (
                 isinstance(self.duration, int | float) and math.isfinite(self.duration)
@@ -182,6 +194,8 @@ class RunRecord:
         statuses: servo status counts over the run.
         final_status: the last tick's status.
         wall_s: wall time of the run [s].
+        detail: the exception of an ``"error"`` run.
+        version: :data:`RECORD_VERSION` of the code that made it.
     """
 
     condition: Condition
@@ -195,17 +209,19 @@ class RunRecord:
     statuses: dict[str, int] = field(default_factory=dict)
     final_status: str = ""
     wall_s: float = 0.0
+    detail: str = ""
+    version: int = RECORD_VERSION
 
     @property
     def key(self) -> str:
         """``condition/law/mode``."""
-        return f"{self.condition.key}/{self.law}/{self.mode}"
+        return run_key(self.condition, self.law, self.mode)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (NaN as null)."""
         d = asdict(self)
         d["key"] = self.key
-        return _json_safe(d)
+        return json_safe(d)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RunRecord:
@@ -219,17 +235,12 @@ class RunRecord:
                    {k: nan if v is None else float(v) for k, v in d["metrics"].items()},
                    tuple(nan if v is None else float(v) for v in d["start_offset"]),  # type: ignore[arg-type]
                    {k: int(v) for k, v in d["statuses"].items()}, str(d["final_status"]),
-                   float(d["wall_s"]))
+                   float(d["wall_s"]), str(d.get("detail", "")), int(d.get("version", 1)))
 
 
-def _json_safe(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+def run_key(cond: Condition, law: str, mode: str) -> str:
+    """Identifier of one run: ``condition/law/mode``."""
+    return f"{cond.key}/{law}/{mode}"
 
 
 def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str]:
@@ -242,7 +253,6 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
       about an axis across the view is unseen for half of each turn, which is not lost);
     - ``no_task``: the servo never acted (every tick held or observed);
     - ``late``: converged less than ``SETTLE_S`` before the end;
-    - ``unsettled``: ends within 1 cm / 1° but did not stay there;
     - ``oscillating``: ends away, the camera still moving faster than ``OSCILLATION_SPEED``
       over the last revolution;
     - ``stalled``: ends away, and slow (the law's fixed point is not the desired pose, or it
@@ -265,8 +275,6 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
         return False, "no_task"
     if math.isfinite(conv):
         return False, "late"
-    if m.translation_error_mm < 10.0 and m.rotation_error_deg < 1.0:
-        return False, "unsettled"
     if m.max_camera_speed_window > OSCILLATION_SPEED:
         return False, "oscillating"
     return False, "stalled"
@@ -287,7 +295,7 @@ def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
         log, m = sc.run(duration, noise_px=cond.noise, seed=cond.seed, law=law, mode=mode)
     except Exception as exc:  # a bug must not end a long sweep: record it, report it
         return RunRecord(cond, law, mode, duration, False, "error",
-                         statuses={f"{type(exc).__name__}: {exc}"[:200]: 1},
+                         detail=f"{type(exc).__name__}: {exc}"[:500],
                          start_offset=sc.start_offset, wall_s=time.perf_counter() - t0)
     ok, reason = classify(m, log, duration)
     return RunRecord(cond, law, mode, duration, ok, reason, m.as_dict(), sc.start_offset,
@@ -363,7 +371,7 @@ class SweepSummary:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict (plan, cells, per-rate success rates; the runs are in runs.jsonl)."""
-        return _json_safe({
+        return json_safe({
             "plan": asdict(self.plan),
             "no_start": self.no_start,
             "cells": [asdict(c) | {"success_rate": c.success_rate} for c in self.cells],
@@ -381,7 +389,7 @@ def summarise(plan: SweepPlan, records: Sequence[RunRecord]) -> SweepSummary:
         conv = np.array([r.metrics["convergence_time_s"] for r in rs if r.success])
         pct = tuple(float(np.percentile(conv, p)) for p in (10, 50, 90)) if conv.size else (
             math.nan,) * 3
-        m = [r.metrics for r in rs]
+        m = [r.metrics for r in rs if r.metrics]  # an "error" run has none
         cells.append(CellRow(
             law, mode, len(rs), sum(r.success for r in rs), pct,  # type: ignore[arg-type]
             dict(Counter(r.reason for r in rs if not r.success).most_common()),
@@ -493,13 +501,16 @@ def run_sweep(
     """
     if int(workers) < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    out = _check_out_dir(out_dir)
+    out = check_out_dir(out_dir)
     jsonl = out / "runs.jsonl"
     done, _ = load_records(jsonl)
     plan_runs = plan.runs()
-    keys = [f"{c.key}/{law}/{mode}" for c, law, mode in plan_runs]
+    keys = [run_key(c, law, mode) for c, law, mode in plan_runs]
+    # a record counts only if it ran this long, with this version of the code
     todo = [(c, law, mode, plan.duration_for(c.rate)) for (c, law, mode), k in
-            zip(plan_runs, keys, strict=True) if k not in done]
+            zip(plan_runs, keys, strict=True)
+            if k not in done or done[k].duration != plan.duration_for(c.rate)
+            or done[k].version != RECORD_VERSION]
     # the slowest runs (low rates, long durations) first: keeps both workers busy to the end
     todo.sort(key=lambda a: -a[3])
     n_done = len(plan_runs) - len(todo)
@@ -520,13 +531,17 @@ def run_sweep(
             for a in todo:
                 record(run_one(*a))
         else:
-            with ProcessPoolExecutor(max_workers=int(workers), mp_context=_mp_context(),
+            with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp_context(),
                                      initializer=single_threaded_blas) as pool:
                 pending: set[Future[RunRecord]] = {pool.submit(run_one, *a) for a in todo}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in finished:
-                        record(f.result())
+                try:
+                    while pending:
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for f in finished:
+                            record(f.result())
+                except BaseException:  # Ctrl-C, a full disk: do not run the queue first
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
 
     summary = summarise(plan, [done[k] for k in keys])
     files = {"runs": jsonl, "summary_md": out / "summary.md", "summary_json": out / "summary.json"}
@@ -538,4 +553,4 @@ def run_sweep(
     if plot:
         files["plot"] = out / "sweep.png"
         plot_summary(summary, files["plot"])
-    return SweepSummary(summary.plan, summary.records, summary.cells, summary.no_start, files)
+    return replace(summary, files=files)

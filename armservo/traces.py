@@ -341,7 +341,8 @@ class TraceEstimator:
         """
         if self._pending is not None and self._since_search + 1 < self.local_every:
             self._since_search += 1
-            return replace(self._pending, n_frames=len(self.buffer))
+            t = self.buffer.times()  # until ω is known the window is the whole history
+            return replace(self._pending, n_frames=len(t), span_s=float(t[-1] - t[0]))
         self._since_search = 0
         est = self._estimate(camera_pose, depth)
         self._pending = est if self._omega is None and not self._still and \

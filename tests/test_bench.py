@@ -135,12 +135,12 @@ def test_cli_bench_json_has_pink_and_ratios(tmp_path: Path, capsys: pytest.Captu
     [ref] = data["pink"]
     assert (ref["robot"], ref["solver"]) == ("panda", "osqp") and ref["stats_ms"]["step"][0] > 0
     [cmp] = data["vs_pink"]
-    assert cmp["target"] == 0.5 and cmp["passed"] in (True, False)
+    assert cmp["target"] == 0.5 and cmp["passed"] is (cmp["ratio"] <= 0.5)
     assert cmp["ratio"] == pytest.approx(cmp["ours_step_median_ms"] / cmp["pink_step_median_ms"])
     assert data["targets"] == TARGETS and data["skipped"] == []
     text = capsys.readouterr().out
     assert "vs pink" in text and "pink reference" in text and "<= 0.5" in text
-    assert ("PASS" in text) or ("MISS" in text)
+    assert ("PASS" if cmp["passed"] else "MISS") in text
 
 
 def test_cli_bench_without_pink(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from threadpoolctl import threadpool_info
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from armservo._blas import single_threaded_blas
 
@@ -24,7 +24,11 @@ def test_single_threaded_blas_limits_and_restores() -> None:
 def test_cli_runs_its_command_with_one_blas_thread(monkeypatch: pytest.MonkeyPatch) -> None:
     import armservo.cli as cli
 
+    if not _blas_threads():
+        pytest.skip("no BLAS library found by threadpoolctl")
     seen: list[list[int]] = []
     monkeypatch.setattr(cli, "_cmd_robots", lambda args: seen.append(_blas_threads()) or 0)
-    assert cli.main(["robots"]) == 0
-    assert seen and all(n == 1 for n in seen[0])
+    with threadpool_limits(limits=2, user_api="blas"):
+        assert cli.main(["robots"]) == 0
+        assert max(_blas_threads()) == 2  # restored after the command
+    assert seen and seen[0] and all(n == 1 for n in seen[0])

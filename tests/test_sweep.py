@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
-from functools import cache
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -32,14 +31,9 @@ SUBSET = SweepPlan(robots=("panda", "ur5"), axes=("oblique", "x"), rates=(1.0, 2
                    noises=(2.0,), offsets=("far",), samples=2, sample_seed=3, duration=8.0)
 
 
-@cache
-def _subset(out: str) -> SweepSummary:
-    return run_sweep(SUBSET, out, workers=2, plot=True)
-
-
 @pytest.fixture(scope="module")
 def subset(tmp_path_factory: pytest.TempPathFactory) -> SweepSummary:
-    return _subset(str(tmp_path_factory.mktemp("sweep")))
+    return run_sweep(SUBSET, tmp_path_factory.mktemp("sweep"), workers=2, plot=True)
 
 
 def test_subset_covers_every_law_and_mode_on_both_robots(subset: SweepSummary) -> None:
@@ -149,13 +143,12 @@ def _log(statuses: tuple[str, ...] = ("ok",), n_visible: tuple[int, ...] = (4, 0
     (_metrics(max_qdot_ratio=1.01), _log(), (False, "unsafe")),
     (_metrics(max_qddot_ratio=1.01), _log(), (False, "unsafe")),
     (_metrics(convergence_time_s=math.nan), _log(("ok", "qp_failed")), (False, "qp_failed")),
-    (_metrics(convergence_time_s=math.nan), _log(n_visible=(4, 0)), (False, "unsettled")),
     (_metrics(convergence_time_s=math.nan), _log(n_visible=(0, 0)), (False, "lost_target")),
     (_metrics(convergence_time_s=math.nan, window_s=5.0), _log(n_visible=(4, 0)),
      (False, "lost_target")),
     (_metrics(convergence_time_s=math.nan), _log(("hold", "observing")), (False, "no_task")),
     (_metrics(convergence_time_s=27.0), _log(), (False, "late")),
-    (_metrics(convergence_time_s=math.nan), _log(), (False, "unsettled")),
+    (_metrics(convergence_time_s=math.nan, translation_error_mm=50.0), _log(), (False, "stalled")),
     (_metrics(convergence_time_s=math.nan, translation_error_mm=50.0,
               max_camera_speed_window=0.1), _log(), (False, "oscillating")),
     (_metrics(convergence_time_s=math.nan, rotation_error_deg=5.0), _log(), (False, "stalled")),
@@ -188,6 +181,9 @@ def test_sampling_is_seeded_and_without_replacement() -> None:
     ({"robots": "panda"}, "robots must be a non-empty sequence"),
     ({"laws": ("phase", "phase")}, "laws must not repeat"),
     ({"seeds": 0}, "seeds must be an integer >= 1"),
+    ({"seeds": True}, "seeds must be an integer >= 1"),
+    ({"rates": (1.0, 1.0)}, "rates must not repeat"),
+    ({"noises": (0.3, 0.3000001)}, "noises must not repeat"),
     ({"samples": 0}, "samples must be an integer >= 1"),
     ({"duration": -1.0}, "duration must be a finite number > 0"),
 ])
@@ -222,3 +218,34 @@ def test_cli_sweep_prints_progress_and_tables(tmp_path: Path, capsys: pytest.Cap
     assert "[2/2] panda z 2 rad/s 0 px near seed 1 classic/" in out
     assert "| classic | continuous |" in out and "limit violations 0, non-finite commands 0" in out
     assert not (tmp_path / "sweep.png").exists()
+
+
+def test_resume_reruns_records_of_another_duration_or_version(subset: SweepSummary,
+                                                               tmp_path: Path) -> None:
+    lines = subset.files["runs"].read_text().splitlines()
+    first, second = json.loads(lines[0]), json.loads(lines[1])
+    first["duration"] = 99.0
+    second["version"] = 0
+    (tmp_path / "runs.jsonl").write_text("\n".join([json.dumps(first), json.dumps(second),
+                                                    *lines[2:]]) + "\n")
+    seen: list[str] = []
+    run_sweep(SUBSET, tmp_path, workers=1, plot=False, progress=lambda d, t, r: seen.append(r.key))
+    assert sorted(seen) == sorted([first["key"], second["key"]])
+
+
+def test_an_error_run_is_recorded_and_summarised(monkeypatch: pytest.MonkeyPatch) -> None:
+    import armservo.sweep as sweep
+    from armservo.scenario import Scenario
+
+    def broken(self: Scenario, *a: Any, **k: Any) -> None:
+        raise ZeroDivisionError("planted")
+
+    monkeypatch.setattr(Scenario, "run", broken)
+    r = run_one(Condition("panda", "z", 1.0, 0.0, "near", 1), "phase", "continuous", 5.0)
+    assert (r.success, r.reason, r.metrics) == (False, "error", {})
+    assert r.detail == "ZeroDivisionError: planted"
+    plan = replace(SUBSET, laws=("phase",), modes=("continuous",))
+    summary = sweep.summarise(plan, [r])
+    assert summary.cells[0].runs == 1 and summary.cells[0].reasons == {"error": 1}
+    assert summary.limit_violations == 0
+    assert RunRecord.from_dict(json.loads(json.dumps(r.as_dict()))).detail == r.detail

@@ -169,6 +169,8 @@ def test_before_omega_is_trusted_the_search_runs_every_update_period(
         out.append(est.estimate(cam, 0.5))
     assert all(o.status is TraceStatus.WAITING for o in out)
     assert [o.n_frames for o in out] == list(range(1, len(t) + 1))
+    np.testing.assert_allclose([o.span_s for o in out[est.min_frames:]],
+                               t[est.min_frames:] - t[0], atol=1e-12)
     searching = len(t) - est.min_frames
     assert searching / 6 - 1 <= len(calls) <= searching / 6 + 1
     assert np.all(np.diff(calls) == 6)
