@@ -58,11 +58,12 @@ OFFSETS: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
 }
 #: A run counts as converged only if it stayed converged for this long before the end [s].
 SETTLE_S = 5.0
-#: Final camera speed [m/s] above which a run that did not converge is called oscillating.
-OSCILLATION_SPEED = 0.02
+#: Camera speed [m/s] over the last revolution above which a run that ended away from the
+#: desired pose is called ``moving`` (oscillating, or an approach not finished) not ``stalled``.
+MOVING_SPEED = 0.02
 #: Failure reasons, in the order they are checked (see :func:`classify`).
 REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task", "late",
-           "oscillating", "stalled")
+           "moving", "stalled")
 #: Version of what a record means (run and classification); records of another are run again.
 RECORD_VERSION = 1
 #: The default factors (also the command's defaults).
@@ -253,8 +254,9 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
       about an axis across the view is unseen for half of each turn, which is not lost);
     - ``no_task``: the servo never acted (every tick held or observed);
     - ``late``: converged less than ``SETTLE_S`` before the end;
-    - ``oscillating``: ends away, the camera still moving faster than ``OSCILLATION_SPEED``
-      over the last revolution;
+    - ``moving``: ends away, the camera still moving faster than ``MOVING_SPEED`` over the
+      last revolution (it oscillates, or its approach was not finished: stop-and-go at low
+      rates);
     - ``stalled``: ends away, and slow (the law's fixed point is not the desired pose, or it
       gave up).
     """
@@ -275,8 +277,8 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
         return False, "no_task"
     if math.isfinite(conv):
         return False, "late"
-    if m.max_camera_speed_window > OSCILLATION_SPEED:
-        return False, "oscillating"
+    if m.max_camera_speed_window > MOVING_SPEED:
+        return False, "moving"
     return False, "stalled"
 
 
@@ -454,8 +456,9 @@ def plot_summary(summary: SweepSummary, path: Path) -> None:
     for c in summary.cells:
         vals = by.get((c.law, c.mode), {})
         y = [100 * vals.get(w, math.nan) for w in rates]
+        color = f"C{summary.plan.laws.index(c.law)}"  # one colour per law, a style per mode
         ax1.plot([float(w) for w in rates], y, "o-" if c.mode == "continuous" else "s--",
-                 label=f"{c.law} / {c.mode}")
+                 color=color, label=f"{c.law} / {c.mode}")
     ax1.set(xlabel="spin rate [rad/s]", ylabel="success [%]", ylim=(-5, 105),
             title="success rate by spin rate")
     ax1.legend(fontsize=7)

@@ -150,7 +150,7 @@ def _log(statuses: tuple[str, ...] = ("ok",), n_visible: tuple[int, ...] = (4, 0
     (_metrics(convergence_time_s=27.0), _log(), (False, "late")),
     (_metrics(convergence_time_s=math.nan, translation_error_mm=50.0), _log(), (False, "stalled")),
     (_metrics(convergence_time_s=math.nan, translation_error_mm=50.0,
-              max_camera_speed_window=0.1), _log(), (False, "oscillating")),
+              max_camera_speed_window=0.1), _log(), (False, "moving")),
     (_metrics(convergence_time_s=math.nan, rotation_error_deg=5.0), _log(), (False, "stalled")),
 ])
 def test_classify_known_answers(metrics: Metrics, log: Any, expected: tuple[bool, str]) -> None:
