@@ -36,7 +36,7 @@ import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
 from armservo._io import json_safe
 from armservo.arm import CAMERA_FRAME, Arm
-from armservo.qp import QPResult, QPSolver, QPStatus
+from armservo.qp import QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import RigidTarget, satellite_mockup
 
@@ -164,11 +164,6 @@ class BenchReport:
 
 
 # --------------------------------------------------------------------------- QP backends
-def available_solvers() -> list[str]:
-    """The QP backends installed now: ``qpsolvers.available_solvers`` plus our own OSQP."""
-    return sorted(set(qpsolvers.available_solvers) | {"osqp"})
-
-
 def split_solvers(requested: Sequence[str]) -> tuple[list[str], list[str]]:
     """Split requested backends into those installed and one skip message per missing one.
 

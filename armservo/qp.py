@@ -86,6 +86,11 @@ def task_cost(
     return H, g
 
 
+def available_solvers() -> list[str]:
+    """The QP backends installed now: ``qpsolvers.available_solvers`` plus our own OSQP."""
+    return sorted(set(qpsolvers.available_solvers) | {"osqp"})
+
+
 class QPSolver:
     """Box-constrained QP solver with a uniform interface over backends.
 
@@ -93,9 +98,9 @@ class QPSolver:
         n: number of variables.
         solver: ``"osqp"`` (persistent warm-started workspace) or any name in
             ``qpsolvers.available_solvers``.
-        eps: absolute and relative tolerance of the iterative backends (OSQP; ProxQP's
-            absolute tolerance): at qpsolvers' defaults ProxQP's answers leave the bounds by
-            up to ~1e-5, more than the 1e-6 a solution may violate them by.
+        eps: absolute and relative tolerance of OSQP; ProxQP gets an absolute tolerance of
+            ``eps / 100`` (at qpsolvers' defaults its answers left the bounds by up to ~1e-5,
+            more than the 1e-6 a solution may violate them by).
 
     Raises:
         ValueError: unknown or uninstalled solver (the message lists the available ones).
@@ -104,7 +109,7 @@ class QPSolver:
     def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-8) -> None:
         if not isinstance(solver, str):
             raise TypeError(f"solver must be a string, got {type(solver).__name__}")
-        available = sorted(set(qpsolvers.available_solvers) | {"osqp"})
+        available = available_solvers()
         if solver not in available:
             raise ValueError(f"unknown QP solver {solver!r}; available: {', '.join(available)}")
         self.n = int(n)
@@ -116,8 +121,10 @@ class QPSolver:
         self._rows, self._cols = rows[order], cols[order]
         # bound-violation tolerance before a solution counts as failed
         self._tol = 1e-6
+        # ProxQP's tolerance is on the residuals: with a small H (a weak task) x itself is off
+        # by eps / |H|, so it gets 100x tighter than eps (1e-8 left x 1e-6 from an active bound)
         self._options: dict[str, Any] = (
-            {"eps_abs": self.eps, "eps_rel": 0.0} if solver == "proxqp" else {})
+            {"eps_abs": 1e-2 * self.eps, "eps_rel": 0.0} if solver == "proxqp" else {})
 
     def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
                     ) -> tuple[FloatArray | None, str]:
