@@ -550,17 +550,11 @@ class TrajectoryFit:
         """
         return self.predict_and_tangent(phase)[1]
 
-    def predict_and_tangent(
-        self, phase: ArrayLike, markers: NDArray[np.bool_] | None = None, tangent: bool = True
-    ) -> tuple[FloatArray, FloatArray]:
-        """:meth:`predict` and :meth:`tangent` at phases (m,) [rad] from one evaluation.
-
-        ``markers``: boolean (k,) selection of the markers to evaluate (default all), so that a
-        caller iterating on a subset does not compute and index the others every time. Returns
-        two (k', m, 2) arrays (the tangent is empty when ``tangent`` is False).
-        """
-        P = self.params if markers is None else self.params[markers]
-        return trajectory_points(self.model, P, phase, tangent)
+    def predict_and_tangent(self, phase: ArrayLike, tangent: bool = True
+                            ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`predict` and :meth:`tangent` at phases (m,) [rad] from one evaluation: two
+        (k, m, 2) arrays (the tangent is empty when ``tangent`` is False)."""
+        return trajectory_points(self.model, self.params, phase, tangent)
 
     def ellipses(self, only_valid: bool = True) -> list[Ellipse | None]:
         """Image ellipse of each marker's orbit; None where there is none or the marker is invalid.
