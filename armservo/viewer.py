@@ -35,7 +35,7 @@ import io
 import math
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -174,6 +174,8 @@ class MeshcatViewer:
             scene (headless software renderers drop the big grid's lines that pass behind the
             eye).
         quiet: swallow meshcat's "You can open the visualizer..." print.
+        clock: wall clock for the rate limit [s] (monotonic; ``time.perf_counter`` by default,
+            injectable so the limiter can be tested without timing).
 
     Attributes:
         url: web address to open; zmq_url: address for other meshcat clients.
@@ -202,8 +204,10 @@ class MeshcatViewer:
         set_view: bool = True,
         floor_grid: bool = True,
         quiet: bool = True,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         self.arm, self.camera, self.target = arm, camera, target
+        self._clock = clock
         self.k = target.k
         self.colors = marker_colors(self.k)
         self.panel_depth = positive(panel_depth, "panel_depth")
@@ -240,7 +244,6 @@ class MeshcatViewer:
         self._last_q: FloatArray | None = None
         self._state: _State | None = None
         self._pending = False
-        self._next_send = -math.inf  # perf_counter time [s] from which the next frame may go
         self._sends = 0
         self._sends_at_trace = -(10**9)
         self._trace_pending = False
@@ -263,6 +266,7 @@ class MeshcatViewer:
             if set_view:
                 self.set_view()
             self.update(0.0, arm.q_home, np.full((self.k, 2), np.nan))
+            self._next_send = -math.inf  # the caller's first update is always sent
         except BaseException:
             self.close()
             raise
@@ -302,6 +306,7 @@ class MeshcatViewer:
             self._min_interval = 0.0
         else:
             self._min_interval = 1.0 / positive(value, "rate_limit_hz")
+        self._next_send = -math.inf  # a new rate starts a new schedule: the next update goes
 
     @property
     def recording(self) -> bool:
@@ -572,12 +577,14 @@ class MeshcatViewer:
         if self._rec is not None and self._rec_active:
             self._record(self._state, traces_px is not None)
         if self._min_interval > 0.0:
-            now = time.perf_counter()
+            now = self._clock()
             if now < self._next_send:
                 return False
             # Keep the average rate when the caller's ticks do not divide the interval, without
-            # bursts after a stall: credit at most half an interval of lateness.
-            late = min(now - self._next_send, 0.5 * self._min_interval)
+            # bursts after a stall: credit at most half an interval of lateness (none at the
+            # start of a schedule).
+            late = min(now - self._next_send, 0.5 * self._min_interval) \
+                if self._next_send > -math.inf else 0.0
             self._next_send = now + self._min_interval - late
         self._send()
         return True

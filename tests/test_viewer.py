@@ -10,6 +10,7 @@ page shows a half-loaded scene.
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -141,32 +142,56 @@ def test_update_validates_its_inputs(viewer: MeshcatViewer, scenario: Scenario) 
         viewer.update(0.0, q, np.zeros((4, 2)), np.zeros((4, 3)))
 
 
-def test_update_cost_is_bounded_and_rate_limit_skips(viewer: MeshcatViewer,
-                                                      scenario: Scenario) -> None:
-    data = list(frames(scenario, 60))
-    viewer.rate_limit_hz = None
-    cost = []
-    for t, q, obs, feat, tr in data:
-        t0 = time.perf_counter()
-        assert viewer.update(t, q, obs, feat, tr) is True
-        cost.append(time.perf_counter() - t0)
-    # ~20 zmq round trips of ~0.2 ms each: generous bound for loaded CI machines.
-    assert np.median(cost) < 0.05, f"median update {1e3 * np.median(cost):.1f} ms"
+class FakeClock:
+    """A wall clock the test sets by hand [s]."""
 
-    viewer.rate_limit_hz = 2.0
-    try:
-        sent, cost = [], []
-        for t, q, obs, feat, tr in data:
-            t0 = time.perf_counter()
-            sent.append(viewer.update(t, q, obs, feat, tr))
-            cost.append(time.perf_counter() - t0)
-        assert sum(sent) <= 2, "the rate limit let too many frames through"
-        held = [c for c, s in zip(cost, sent, strict=True) if not s]
-        assert np.median(held) < 1e-3, f"a held-back update costs {1e3 * np.median(held):.2f} ms"
-        assert viewer.flush() is True  # the last state was pending
-        assert viewer.flush() is False  # nothing left
-    finally:
-        viewer.rate_limit_hz = None
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _sent_times(v: MeshcatViewer, data: list, times: list[float], clock: FakeClock) -> list[float]:
+    sent = []
+    for now, (t, q, obs, feat, tr) in zip(times, itertools.cycle(data), strict=False):
+        clock.now = now
+        if v.update(t, q, obs, feat, tr):
+            sent.append(now)
+    return sent
+
+
+def test_rate_limit_known_answers(viewer: MeshcatViewer, scenario: Scenario) -> None:
+    """The limiter's schedule on a fake clock: no timing, so it cannot flake."""
+    data = list(frames(scenario, 10))
+    clock = FakeClock()
+    v = MeshcatViewer(scenario.arm, scenario.camera, scenario.target, zmq_url=viewer.zmq_url,
+                      set_view=False, rate_limit_hz=2.0, clock=clock)
+    # Ticks divide the 0.5 s interval: every fifth of 10 Hz ticks goes.
+    ticks = [i / 10 for i in range(31)]
+    got = _sent_times(v, data, ticks, clock)
+    assert len(got) == 7 and np.allclose(got, [0.5 * i for i in range(7)]), got
+    assert v.flush() is False  # the last tick (3.0 s) was sent
+    # Ticks that do not divide it (0.35 s): lateness is credited, so the average rate holds
+    # (7 sends in 3.5 s, not the 6 of a plain "interval since the last send").
+    v.rate_limit_hz = 2.0  # restarts the schedule
+    ticks = [10.0 + 0.35 * i for i in range(10)]
+    got = _sent_times(v, data, ticks, clock)
+    assert np.allclose(got, [10.0, 10.7, 11.05, 11.75, 12.1, 12.8, 13.15]), got
+    # After a stall, at most half an interval is credited: no burst.
+    ticks = [20.0, 20.1, 20.2, 20.3, 20.4, 20.5, 20.6, 20.7, 20.8]
+    got = _sent_times(v, data, ticks, clock)
+    assert np.allclose(got, [20.0, 20.3, 20.8]), got
+    # Held back frames are pending; flush sends the latest one once.
+    clock.now = 20.9
+    assert v.update(*data[3]) is False
+    assert v.flush() is True
+    assert v.flush() is False
+    # No limit: every update goes.
+    v.rate_limit_hz = None
+    assert all(v.update(*d) for d in data)
+    with pytest.raises(ValueError, match="rate_limit_hz"):
+        v.rate_limit_hz = -1.0
 
 
 def test_second_viewer_attaches_to_a_running_server(viewer: MeshcatViewer,
