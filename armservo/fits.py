@@ -40,11 +40,14 @@ __all__ = [
     "FitStatus",
     "OmegaEstimate",
     "TrajectoryFit",
+    "conic_ellipses",
     "estimate_omega",
     "fit_conic",
     "fit_conics",
     "fit_trajectories",
     "static_fit",
+    "still_markers",
+    "trajectory_point",
     "trajectory_points",
 ]
 
@@ -172,26 +175,58 @@ class Ellipse:
         C = np.asarray(conic, dtype=float)
         if C.shape != (3, 3) or not np.all(np.isfinite(C)):
             raise ValueError("conic must be a finite 3x3 matrix")
-        scale = np.max(np.abs(C))
-        if scale == 0.0:
+        if not np.any(C):
             raise ValueError("zero conic")
-        C = 0.5 * (C + C.T) / scale
-        M, d, f = C[:2, :2], C[:2, 2], C[2, 2]
-        detM = M[0, 0] * M[1, 1] - M[0, 1] ** 2
-        if not detM > 1e-14 * max(np.sum(M * M), 1e-300):  # parabola/hyperbola or rank-deficient
-            raise ValueError("conic is not an ellipse (det M <= 0)")
-        if M[0, 0] + M[1, 1] < 0.0:
-            M, d, f = -M, -d, -f
-        x0 = -np.linalg.solve(M, d)
-        k = f + d @ x0
-        if not -k > 1e-14 * (abs(f) + abs(d @ x0) + 1e-300):
-            raise ValueError("conic is imaginary or a single point")
-        lam, vec = np.linalg.eigh(M / -k)
-        if not (lam[0] > 0.0 and np.all(np.isfinite(lam))):
-            raise ValueError("conic is not an ellipse")
-        a, b = 1.0 / math.sqrt(lam[0]), 1.0 / math.sqrt(lam[1])
-        alpha = math.atan2(vec[1, 0], vec[0, 0])
-        return cls(float(x0[0]), float(x0[1]), a, max(min(b, a), 1e-300), alpha)
+        params, ok = conic_ellipses(C[None])
+        if not ok[0]:
+            raise ValueError("conic is not a real ellipse (a parabola, hyperbola, line pair, "
+                             "point or imaginary conic)")
+        return cls(*(float(v) for v in params[0]))
+
+
+def _wrap_axis_angles(angle: FloatArray) -> FloatArray:
+    """:func:`_wrap_half_pi` of an array: axis angles modulo π, into (-π/2, π/2]."""
+    w = np.remainder(angle + 0.5 * math.pi, math.pi) - 0.5 * math.pi  # [-π/2, π/2)
+    return np.where(w <= -0.5 * math.pi, 0.5 * math.pi, w)
+
+
+def conic_ellipses(conics: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Ellipse parameters of k conics at once: ``(x0, y0, a, b, α)`` (k, 5) and ok (k,).
+
+    The batched maths of :meth:`Ellipse.from_conic` (any scale or sign per conic): ok is False,
+    with zero parameters, for a non-finite or zero conic, a parabola, hyperbola, line pair,
+    point or imaginary conic. ``α`` is wrapped into (-π/2, π/2].
+    """
+    C = np.asarray(conics, dtype=float)
+    if C.ndim != 3 or C.shape[1:] != (3, 3):
+        raise ValueError(f"conics must have shape (k, 3, 3), got {C.shape}")
+    ok = np.all(np.isfinite(C), axis=(1, 2))
+    C = np.where(ok[:, None, None], C, 0.0)
+    scale = np.max(np.abs(C), axis=(1, 2))
+    ok &= scale > 0.0
+    C = 0.5 * (C + np.swapaxes(C, 1, 2)) / np.where(ok, scale, 1.0)[:, None, None]
+    # C = [[M, d], [dᵀ, f]]: centre x0 = -M⁻¹ d, value at the centre k = f + dᵀ x0; the ellipse is
+    # (x-x0)ᵀ (M/-k) (x-x0) = 1, which needs M definite and -k of the sign of M.
+    m00, m01, m11 = C[:, 0, 0], C[:, 0, 1], C[:, 1, 1]
+    det = m00 * m11 - m01 * m01
+    ok &= det > 1e-14 * np.maximum(m00 * m00 + 2.0 * m01 * m01 + m11 * m11, 1e-300)
+    sign = np.where(m00 + m11 < 0.0, -1.0, 1.0)
+    C = C * sign[:, None, None]
+    M, d, f = C[:, :2, :2], C[:, :2, 2], C[:, 2, 2]
+    c = -np.linalg.solve(np.where(ok[:, None, None], M, np.eye(2)), d[..., None])[..., 0]
+    x0, y0 = c[:, 0], c[:, 1]
+    dx = d[:, 0] * x0 + d[:, 1] * y0
+    kc = f + dx
+    ok &= -kc > 1e-14 * (np.abs(f) + np.abs(dx) + 1e-300)
+    N = np.where(ok[:, None, None], M / np.where(ok, -kc, 1.0)[:, None, None], np.eye(2))
+    lam, vec = np.linalg.eigh(N)
+    ok &= np.all(np.isfinite(lam), axis=1) & (lam[:, 0] > 0.0)
+    lam = np.where(ok[:, None], lam, 1.0)
+    a = 1.0 / np.sqrt(lam[:, 0])
+    b = np.clip(1.0 / np.sqrt(lam[:, 1]), 1e-300, a)
+    alpha = _wrap_axis_angles(np.arctan2(vec[:, 1, 0], vec[:, 0, 0]))
+    params = np.stack([x0, y0, a, b, alpha], axis=1)
+    return np.where(ok[:, None], params, 0.0), ok
 
 
 # --------------------------------------------------------------------------------------------------
@@ -239,10 +274,45 @@ def _spread(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray) -> FloatA
     ``sqrt(λ_max(cov))``: noise of σ per axis gives ≈ σ, a circle of radius r gives r/√2.
     """
     d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
-    n = np.maximum(mask.sum(axis=1), 1)
-    sxx, syy, sxy = (np.sum(d[..., i] * d[..., j], axis=1) / n for i, j in ((0, 0), (1, 1), (0, 1)))
-    lam = 0.5 * (sxx + syy) + np.sqrt(0.25 * (sxx - syy) ** 2 + sxy**2)
-    return np.sqrt(np.maximum(lam, 0.0))
+    return _spread_centred(d, mask.sum(axis=1))
+
+
+def _white(d: FloatArray, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Markers (k,) whose centred samples ``d`` (k, n, 2) (0 where missing) look like white noise.
+
+    Autocorrelation ``ρ_L = <d_j · d_{j+L}> / <|d_j|²>`` at lags 1..4 over the pairs of samples
+    present: white noise gives |ρ_L| ~ 1/√n, while any motion of step θ per frame gives
+    ``ρ_L = cos Lθ``, and one of four lags always has ``|cos Lθ| >= cos(π/5) ≈ 0.81`` (a slow
+    drift ρ₁ ≈ 1, a motion at the Nyquist rate ρ₁ ≈ -1). A marker is white when every |ρ_L| <
+    0.5 on at least 20 pairs per lag: its motion, if any, is below the frame noise.
+    """
+    k, n = mask.shape
+    white = np.ones(k, dtype=bool)
+    c0 = np.sum(d * d, axis=(1, 2)) / np.maximum(mask.sum(axis=1), 1)
+    for lag in range(1, 5):
+        if n <= lag:
+            return np.zeros(k, dtype=bool)
+        pair = mask[:, lag:] & mask[:, :-lag]
+        npair = pair.sum(axis=1)
+        c = np.sum(np.where(pair, np.sum(d[:, lag:] * d[:, :-lag], axis=2), 0.0), axis=1)
+        rho = c / np.maximum(npair, 1) / np.maximum(c0, 1e-300)
+        white &= (npair >= 20) & (np.abs(rho) < 0.5)
+    return white & (c0 > 0.0)
+
+
+def _still(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, still_tol: float
+           ) -> NDArray[np.bool_]:
+    """Markers (k,) that do not move: samples within ``still_tol`` [normalised] (:func:`_spread`)
+    or, under more pixel noise than that, samples that are white noise (:func:`_white`)."""
+    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
+    return (_spread_centred(d, mask.sum(axis=1)) < still_tol) | _white(d, mask)
+
+
+def still_markers(xy: ArrayLike, still_tol: float) -> NDArray[np.bool_]:
+    """:func:`_still` of samples (k, n, 2) [normalised] with NaN rows for missing ones (k,)."""
+    arr, mask = _check_xy(xy)
+    mean, _ = _masked_mean(arr, mask)
+    return _still(arr, mask, mean, still_tol)
 
 
 def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -565,29 +635,35 @@ class TrajectoryFit:
         not a crash. A harmonic orbit with b/a < 1e-7 (a segment) gives None too.
         With ``only_valid=False`` SHORT_ARC markers get their (untrustworthy) ellipse too.
         """
-        out: list[Ellipse | None] = []
-        for i in range(self.k):
-            st = self.status[i]
-            usable = st is FitStatus.OK or (not only_valid and st is FitStatus.SHORT_ARC)
-            if not usable or self.model == "static":
-                out.append(None)
-                continue
-            try:
-                if self.model == "harmonic":
-                    P = self.params[i]
-                    U, sv, _ = np.linalg.svd(P[:, 1:])
-                    if not sv[1] > _FLAT_TOL * sv[0]:  # straight segment: circle seen edge-on
-                        out.append(None)
-                        continue
-                    out.append(
-                        Ellipse(P[0, 0], P[1, 0], sv[0], sv[1], math.atan2(U[1, 0], U[0, 0]))
-                    )
-                else:
-                    adj = _adj3(self.params[i])[0]
-                    out.append(Ellipse.from_conic(adj.T @ np.diag([1.0, 1.0, -1.0]) @ adj))
-            except (ValueError, np.linalg.LinAlgError):
-                out.append(None)
-        return out
+        params, ok = self.ellipse_params(only_valid)
+        return [Ellipse(*(float(v) for v in p)) if o else None
+                for p, o in zip(params, ok, strict=True)]
+
+    def ellipse_params(self, only_valid: bool = True) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """:meth:`ellipses` as arrays, all markers at once: ``(x0, y0, a, b, α)`` (k, 5) and a
+        mask (k,) of the markers that have one (parameters 0 elsewhere)."""
+        codes = np.array([_STATUS_CODES.index(st) for st in self.status], dtype=np.int64)
+        usable = codes == _code(FitStatus.OK)
+        if not only_valid:
+            usable |= codes == _code(FitStatus.SHORT_ARC)
+        if self.model == "static" or not usable.any():
+            return np.zeros((self.k, 5)), np.zeros(self.k, dtype=bool)
+        if self.model == "harmonic":
+            A = self.params[:, :, 1:]
+            with np.errstate(all="ignore"):
+                finite = np.all(np.isfinite(A), axis=(1, 2))
+                U, sv, _ = np.linalg.svd(np.where(finite[:, None, None], A, 0.0))
+            ok = usable & finite & (sv[:, 1] > _FLAT_TOL * sv[:, 0])  # else a segment: edge-on
+            alpha = _wrap_axis_angles(np.arctan2(U[:, 1, 0], U[:, 0, 0]))
+            params = np.stack([self.params[:, 0, 0], self.params[:, 1, 0], sv[:, 0], sv[:, 1],
+                               alpha], axis=1)
+            return np.where(ok[:, None], params, 0.0), ok
+        adj = _adj3(self.params)[0]
+        with np.errstate(all="ignore"):
+            conic = np.swapaxes(adj, 1, 2) @ (adj * np.array([1.0, 1.0, -1.0])[:, None])
+        params, ok = conic_ellipses(conic)
+        ok &= usable
+        return np.where(ok[:, None], params, 0.0), ok
 
 
 def trajectory_points(
@@ -623,6 +699,21 @@ def trajectory_points(
         return np.swapaxes(x, 1, 2), np.empty((params.shape[0], 0, 2))
     dx = (PU[:, :2, m:] * w - p * PU[:, 2:3, m:]) / (w * w)
     return np.swapaxes(x, 1, 2), np.swapaxes(dx, 1, 2)
+
+
+def trajectory_point(model: AnyModel, params: FloatArray, phase: float
+                     ) -> tuple[FloatArray, FloatArray]:
+    """Position and tangent (k, 2) at one phase [rad]: :func:`trajectory_points` for m = 1,
+    with a third of its array operations (the phase law refines τ* with it every frame)."""
+    c, s = math.cos(phase), math.sin(phase)
+    if model == "projective":
+        # columns: u(φ) = [cos, sin, 1] and u'(φ) = [-sin, cos, 0]
+        PU = params @ np.array([[c, -s], [s, c], [1.0, 0.0]])  # (k, 3, 2)
+        w = PU[:, 2, 0:1]
+        x = PU[:, :2, 0] / w
+        return x, (PU[:, :2, 1] - x * PU[:, 2, 1:2]) / w
+    PU = params @ np.array([[1.0, 0.0], [c, -s], [s, c]])  # (k, 2, 2): [1, cos, sin] and d/dφ
+    return PU[:, :, 0], PU[:, :, 1]
 
 
 def _constant_params(model: AnyModel, mean: FloatArray) -> FloatArray:
@@ -789,11 +880,13 @@ def fit_trajectories(
       motion seen by a still camera (noise-free samples are reproduced to ~1e-12).
 
     Status per marker, first match wins: fewer than MIN_SAMPLES[model] samples -> TOO_FEW_SAMPLES;
-    sample spread (principal RMS extent) below ``still_tol`` [normalised] -> STILL (valid, constant
-    model; e.g. a marker on the spin axis); rank loss of the normal equations (fewer than 3 distinct
-    phases, or for the projective model a non-unique h3), non-finite numbers, or a homography whose
-    depth ``w`` is not positive on the whole orbit (min/max < 1e-3: the orbit would pass through
-    infinity) -> DEGENERATE; ``coverage < min_coverage`` [rad] -> SHORT_ARC (fit kept, not valid).
+    sample spread (principal RMS extent) below ``still_tol`` [normalised], or samples that are
+    white noise (no motion above the pixel noise, see :func:`_white`) -> STILL (valid, constant
+    model; e.g. a marker on the spin axis); rank loss of the normal equations (fewer than 3
+    distinct phases, or for the projective model a non-unique h3), non-finite numbers, or a
+    homography whose depth ``w`` is not positive on the whole orbit (min/max < 1e-3: the orbit
+    would pass through infinity) -> DEGENERATE;
+    ``coverage < min_coverage`` [rad] -> SHORT_ARC (fit kept, not valid).
     """
     if not math.isfinite(omega):
         raise ValueError(f"omega must be finite, got {omega}")
@@ -826,7 +919,7 @@ def fit_trajectories(
         ok &= np.all(np.isfinite(params), axis=(1, 2))
         coverage = _coverage(phase[None, :], mask)
     few = cnt < MIN_SAMPLES[model]
-    still = _spread_centred(d, cnt) < still_tol
+    still = (_spread_centred(d, cnt) < still_tol) | _white(d, mask)
     codes = np.select(
         [few, still, ~ok, coverage < min_coverage],
         [
@@ -1269,7 +1362,8 @@ def estimate_omega(
     Only ω > 0 is searched: ω and -ω fit equally well, the direction of travel lives in A / H.
     ``omega_max`` should be Nyquist, π·fps: the residual is mirror-symmetric about it for uniform
     sampling, so a best ω within 3 % of it is reported ALIASED. If every marker with ≥ 2 samples
-    spreads less than ``still_tol`` [normalised] the target is STILL (ω = 0).
+    spreads less than ``still_tol`` [normalised] or is white noise (:func:`_white`) the target is
+    STILL (ω = 0).
     """
     if not (math.isfinite(omega_min) and math.isfinite(omega_max) and 0.0 <= omega_min < omega_max):
         raise ValueError(f"need 0 <= omega_min < omega_max, got {omega_min}, {omega_max}")
@@ -1283,7 +1377,7 @@ def estimate_omega(
     moving = cnt >= 2
     if not moving.any():
         return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
-    if np.all(_spread(arr, mask, mean)[moving] < still_tol):
+    if np.all(_still(arr, mask, mean, still_tol)[moving]):
         res = _rms(arr - mean[:, None, :], mask)
         pooled = float(np.sqrt(np.sum(res**2 * cnt) / max(int(cnt.sum()), 1)))
         return OmegaEstimate(0.0, pooled, FitStatus.STILL, 0)

@@ -28,6 +28,7 @@ from armservo.fits import (
     estimate_omega,
     fit_trajectories,
     static_fit,
+    still_markers,
 )
 
 FloatArray = NDArray[np.float64]
@@ -322,10 +323,10 @@ class TraceEstimator:
         if moved > self.still_radius:
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t),
                                  float(t[-1] - t[0]))
-        seen = np.all(np.isfinite(xy), axis=2)
-        spread = np.array([np.sqrt(np.sum(np.var(xy[i][seen[i]], axis=0))) if seen[i].sum() > 1
-                           else 0.0 for i in range(self.k)])
-        if np.all(spread < self.still_tol):
+        # Hysteresis: leaving "still" takes twice the motion that entering it allows, so that
+        # the noise on a spread estimate does not toggle it (a target that starts spinning
+        # moves far more).
+        if np.all(still_markers(xy, 2.0 * self.still_tol)):
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t),
                                  float(t[-1] - t[0]))
         self._still = False

@@ -20,11 +20,14 @@ from armservo.fits import (
     Ellipse,
     FitStatus,
     TrajectoryFit,
+    conic_ellipses,
     estimate_omega,
     fit_conic,
     fit_conics,
     fit_trajectories,
     static_fit,
+    still_markers,
+    trajectory_point,
 )
 
 FPS = 30.0
@@ -166,6 +169,52 @@ def test_from_conic_rejects_non_ellipses(C: np.ndarray) -> None:
         Ellipse.from_conic(C)
 
 
+@settings(max_examples=200, deadline=None)
+@given(
+    x0=st.floats(-1.0, 1.0), y0=st.floats(-1.0, 1.0), a=st.floats(1e-3, 2.0),
+    ratio=st.floats(1e-2, 1.0), alpha=st.floats(-4.0, 4.0),  # b/a: the conic's conditioning
+    scale=st.floats(1e-6, 1e6), negative=st.booleans(),
+)
+def test_conic_ellipses_recovers_any_ellipse_at_any_scale(
+        x0: float, y0: float, a: float, ratio: float, alpha: float, scale: float,
+        negative: bool) -> None:
+    ell = Ellipse(x0, y0, a, a * ratio, alpha)
+    C = ell.conic() * (-scale if negative else scale)
+    params, ok = conic_ellipses(C[None])
+    assert ok[0]
+    got = Ellipse(*params[0])
+    assert_same_ellipse(got, ell, 1e-6 * max(1.0, a))
+    assert_same_ellipse(Ellipse.from_conic(C), ell, 1e-6 * max(1.0, a))
+
+
+def test_conic_ellipses_flags_non_ellipses_in_a_batch() -> None:
+    good = Ellipse(0.1, -0.2, 0.3, 0.1, 0.4).conic()
+    bad = [np.diag([1.0, -1.0, -1.0]), np.array([[1.0, 0, 0], [0, 0, -0.5], [0, -0.5, 0]]),
+           np.diag([1.0, 1.0, 1.0]), np.diag([1.0, 1.0, 0.0]), np.diag([1.0, 0.0, -1.0]),
+           np.zeros((3, 3)), np.full((3, 3), np.nan), np.full((3, 3), np.inf)]
+    params, ok = conic_ellipses(np.stack([good, *bad, good]))
+    assert ok.tolist() == [True] + [False] * len(bad) + [True]
+    assert np.all(params[1:-1] == 0.0) and np.all(np.isfinite(params))
+    np.testing.assert_allclose(params[0], [0.1, -0.2, 0.3, 0.1, 0.4], atol=1e-12)
+    with pytest.raises(ValueError, match="shape"):
+        conic_ellipses(good)
+
+
+@pytest.mark.parametrize("model", ["harmonic", "projective"])
+def test_ellipse_params_equal_the_ellipse_objects(model: str) -> None:
+    rng = np.random.default_rng(6)
+    xy = markers(rng, 2.0, k=4)
+    xy[3] = np.nan  # one marker without samples: no ellipse
+    fit = fit_trajectories(T, xy, 2.0, model)  # type: ignore[arg-type]
+    params, ok = fit.ellipse_params()
+    ells = fit.ellipses()
+    assert ok.tolist() == [e is not None for e in ells] == [True, True, True, False]
+    for p, e in zip(params, ells, strict=True):
+        if e is not None:
+            np.testing.assert_allclose(p, [e.x0, e.y0, e.a, e.b, e.alpha])
+    assert np.all(params[3] == 0.0)
+
+
 # --------------------------------------------------------------------------------------------------
 # Halir–Flusser conic fit
 # --------------------------------------------------------------------------------------------------
@@ -276,6 +325,35 @@ def test_tangent_matches_finite_differences(model: str) -> None:
     fd = (fit.predict(ph + h) - fit.predict(ph - h)) / (2 * h)
     np.testing.assert_allclose(fit.tangent(ph), fd, atol=1e-7)
     assert fit.predict(0.5).shape == (3, 1, 2)  # scalar phase
+
+
+@pytest.mark.parametrize("omega_dt", [0.01, 0.3, math.pi / 2, 2 * math.pi / 5, 0.99 * math.pi])
+def test_still_markers_tell_white_noise_from_any_motion(omega_dt: float) -> None:
+    rng = np.random.default_rng(7)
+    n = 120
+    ph = omega_dt * np.arange(n)
+    circle = 0.01 * np.column_stack([np.cos(ph), np.sin(ph)])
+    xy = np.zeros((5, n, 2))
+    xy[0] = circle  # moving: r/√2 = 7e-3 > tol
+    xy[1] = rng.normal(scale=0.003, size=(n, 2))  # still, 2 px of noise at f = 600 px
+    xy[2] = 3 * circle + rng.normal(scale=0.003, size=(n, 2))  # moving (>= 5 px RMS) in it
+    xy[3] = 1e-4 * circle  # within tol
+    xy[4] = xy[1]
+    xy[4, ::2] = np.nan  # no consecutive pairs: no whiteness test, the spread decides
+    tol = 2e-3
+    assert still_markers(xy, tol).tolist() == [False, True, False, True, False]
+
+
+@pytest.mark.parametrize("model", ["harmonic", "projective", "static"])
+def test_single_phase_evaluation_equals_the_batched_one(model: str) -> None:
+    rng = np.random.default_rng(5)
+    xy = markers(rng, 2.0, k=3)
+    fit = static_fit(T, xy) if model == "static" else \
+        fit_trajectories(T, xy, 2.0, model)  # type: ignore[arg-type]
+    for ph in (-2.0, 0.0, 0.7, 4.0):
+        x, dx = trajectory_point(fit.model, fit.params, ph)
+        np.testing.assert_allclose(x, fit.predict(ph)[:, 0], atol=1e-15)
+        np.testing.assert_allclose(dx, fit.tangent(ph)[:, 0], atol=1e-15)
 
 
 def test_harmonic_model_exact_under_weak_perspective_and_approximate_under_strong() -> None:
@@ -401,7 +479,7 @@ def test_too_few_samples_degenerate_and_still_markers() -> None:
 def test_rank_loss_is_degenerate() -> None:
     # at ω = π·fps every sample has phase 0 or π: fewer than 3 distinct phases
     rng = np.random.default_rng(11)
-    xy = rng.normal(0, 0.1, (2, N, 2))
+    xy = np.cumsum(rng.normal(0, 0.01, (2, N, 2)), axis=1)  # moving (white noise alone is still)
     for model in ("harmonic", "projective"):
         fit = fit_trajectories(T, xy, NYQUIST, model)  # type: ignore[arg-type]
         assert all(s is FitStatus.DEGENERATE for s in fit.status) and not fit.valid.any()

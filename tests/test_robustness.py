@@ -408,9 +408,21 @@ def test_still_target_servoes_as_classic_and_converges() -> None:
     assert set(st_) <= {"still_target", "hold"}
     assert all(o.law_status in (LawStatus.STILL_TARGET, LawStatus.WAITING_FOR_TRACES) for o in log.outputs)
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
-    # Characterised: with 0.5 px noise the classic task keeps the joints chattering at up to
-    # ~0.1 rad/s after convergence (1e-6 rad/s without noise); bound it loosely.
-    assert m.max_qdot_window < 0.3
+    # On the window means, not single noisy frames: with 0.5 px noise the joints keep moving at
+    # up to 0.010 rad/s after convergence (0.14 rad/s on single frames).
+    assert m.max_qdot_window < 0.03
+
+
+def test_still_target_under_2px_noise_is_recognised_and_reached() -> None:
+    """Still means no motion beyond the frame noise: with 2 px of noise the raw spread of a
+    still marker exceeds ``still_tol`` (it used to wait forever), and the noise on the spread
+    must not toggle the state once there."""
+    sc = scene(0.0)
+    log, m = sc.run(14.0, noise_px=2.0, seed=0, law="phase")
+    assert_safe(m)
+    assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.7
+    late = log.t >= 6.0
+    assert all(s == "still_target" for s, x in zip(log.status, late, strict=True) if x)
 
 
 def test_rate_at_the_aliasing_limit_holds_still() -> None:

@@ -174,3 +174,4 @@ def test_before_omega_is_trusted_the_search_runs_every_update_period(
     searching = len(t) - est.min_frames
     assert searching / 6 - 1 <= len(calls) <= searching / 6 + 1
     assert np.all(np.diff(calls) == 6)
+

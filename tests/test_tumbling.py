@@ -107,15 +107,15 @@ def test_paper_law_drives_the_markers_out_of_view(axis: str) -> None:
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: str) -> None:
     """The stated intent of the paper: each desired point ends on its marker's ellipse (image
-    residual well under a pixel), but 4 markers give 4 constraints for 6 DoF, so where the
-    camera stops on that family depends on the run: about x it happens to reach the desired pose,
-    about y it stops centimetres and degrees away."""
+    residual well under a pixel), but 4 markers give 4 constraints for 6 DoF: the camera stops
+    somewhere on a 2-D family of poses, which one depends on the run (it may or may not be the
+    desired pose, so the pose error is reported, not asserted)."""
     log, m = run("panda", axis, "on_ellipse")
     assert_safe(log, m)
     assert m.image_error_px < 0.5
     assert m.max_qdot_window < 0.01  # it does come to rest
-    if axis == "y":
-        assert m.translation_error_mm > 10.0 and m.rotation_error_deg > 2.0
+    final = log.outputs[-1]
+    assert final.status is ServoStatus.OK and final.error.shape == (4,), "one row per marker"
 
 
 @pytest.mark.parametrize("axis", ["z", "x"])

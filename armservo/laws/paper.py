@@ -23,15 +23,9 @@ from armservo.traces import TraceEstimate
 def ellipse_arrays(est: TraceEstimate) -> tuple[np.ndarray, np.ndarray]:
     """Ellipse parameters (k, 5) ``x0, y0, a, b, α`` of the trusted traces and the mask (k,)."""
     assert est.fit is not None
-    k = est.fit.k
-    params = np.zeros((k, 5))
-    ok = est.valid.copy()
-    for i, ell in enumerate(est.fit.ellipses()):
-        if ell is None or not ok[i] or ell.b <= 1e-9:
-            ok[i] = False
-            continue
-        params[i] = (ell.x0, ell.y0, ell.a, ell.b, ell.alpha)
-    return params, ok
+    params, ok = est.fit.ellipse_params()
+    ok &= est.valid & (params[:, 3] > 1e-9)
+    return np.where(ok[:, None], params, 0.0), ok
 
 
 class EllipseLaw(TrajectoryLaw):

@@ -17,19 +17,30 @@ the spin axis. No ellipse axes are needed, so edge-on traces are fine.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from armservo.fits import trajectory_points
+from armservo.fits import trajectory_point, trajectory_points
 from armservo.interaction import point_interaction
 from armservo.laws.base import LawInput, LawOutput, LawStatus
 from armservo.laws.trajectory import TrajectoryLaw
 from armservo.traces import TraceEstimate
 
+Point = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+def _point_from(predict: Any, tangent: Any) -> Point:
+    """A single-phase evaluator ``τ -> (x̂ (k, 2), dx̂/dτ (k, 2))`` from array callables."""
+    def point(tau: float) -> tuple[np.ndarray, np.ndarray]:
+        at = np.array([tau])
+        return predict(at)[:, 0, :], tangent(at)[:, 0, :]
+    return point
+
 
 def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
-                iterations: int = 4) -> float:
+                iterations: int = 4, point: Point | None = None) -> float:
     """Phase τ* [rad] minimising ``Σ_i ‖x̂_i(τ) - s*_i‖²``.
 
     Args:
@@ -38,24 +49,32 @@ def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
         desired: (k, 2).
         grid: grid points over one period.
         iterations: Gauss-Newton refinements.
+        point: faster single-phase evaluator ``τ -> (x̂, dx̂/dτ)`` for the refinements
+            (default: from ``predict`` and ``tangent``).
     """
+    return _align(predict, point or _point_from(predict, tangent), desired, grid, iterations)[0]
+
+
+def _align(predict: Any, point: Point, desired: np.ndarray, grid: int, iterations: int
+           ) -> tuple[float, np.ndarray, np.ndarray]:
+    """τ* and ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) from the last evaluation."""
     taus = np.arange(grid) * (2 * np.pi / grid)
     cost = np.sum((predict(taus) - desired[:, None, :]) ** 2, axis=(0, 2))
     tau = float(taus[int(np.argmin(cost))])
     step_max = 2 * np.pi / grid
+    x, d = point(tau)
     for _ in range(iterations):
-        at = np.array([tau])
-        r = predict(at)[:, 0, :] - desired
-        d = tangent(at)[:, 0, :]
-        g, h = float(np.vdot(r, d)), float(np.vdot(d, d))
+        g, h = float(np.vdot(x - desired, d)), float(np.vdot(d, d))
         if h <= 1e-300:
             break
-        tau -= min(max(g / h, -step_max), step_max)
-    return tau % (2 * np.pi)
+        tau = (tau - min(max(g / h, -step_max), step_max)) % (2 * np.pi)
+        x, d = point(tau)
+    return tau, x, d
 
 
 def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | np.ndarray,
-               grid: int = 72) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+               grid: int = 72, point: Point | None = None
+               ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """The phase-aligned task of m markers.
 
     Args:
@@ -63,13 +82,13 @@ def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | n
         desired: (m, 2) desired normalised points.
         depth: depth estimate(s) [m], scalar or (m,).
         grid: phase grid of the τ* search.
+        point: faster single-phase evaluator (see :func:`align_phase`).
 
     Returns:
         ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
     """
-    tau = align_phase(predict, tangent, desired, grid)
-    x_hat = predict(np.array([tau]))[:, 0, :]
-    t_vec = tangent(np.array([tau]))[:, 0, :].ravel()
+    tau, x_hat, d = _align(predict, point or _point_from(predict, tangent), desired, grid, 4)
+    t_vec = d.ravel()
     e = (x_hat - desired).ravel()
     L = point_interaction(x_hat, depth)
     nt = float(np.linalg.norm(t_vec))
@@ -104,29 +123,19 @@ class PhaseLaw(TrajectoryLaw):
         v = est.valid
         s_star = inp.desired[v]
 
-        # align_phase and phase_task ask for the prediction and then the tangent at the same
-        # phase: evaluate both at once, on the valid markers only, and keep the last result.
-        # (The grid search asks for predictions alone.)
-        params = fit.params[v]
-        last_tau: np.ndarray | None = None
-        last: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0))
-
-        def evaluate(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            nonlocal last_tau, last
-            if last_tau is None or last_tau.shape != tau.shape or not (last_tau == tau).all():
-                last_tau = tau.copy()
-                last = trajectory_points(fit.model, params, tau, tangent=tau.size == 1)
-            return last
+        params = fit.params if v.all() else fit.params[v]
 
         def predict(tau: np.ndarray) -> np.ndarray:
-            return evaluate(tau)[0]
+            return trajectory_points(fit.model, params, tau, tangent=False)[0]
 
         def tangent(tau: np.ndarray) -> np.ndarray:
-            out = evaluate(tau)[1]
-            return out if out.shape[1] == tau.size else trajectory_points(
-                fit.model, params, tau)[1]
+            return trajectory_points(fit.model, params, tau)[1]
 
-        tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid)
+        def point(tau: float) -> tuple[np.ndarray, np.ndarray]:
+            return trajectory_point(fit.model, params, tau)
+
+        tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid,
+                                      point=point)
         k = inp.xy.shape[0]
         features = np.full((k, 2), np.nan)
         features[v] = x_hat

@@ -2,9 +2,10 @@
 
 Each frame the law records the observation in its :class:`~armservo.traces.TraceEstimator`,
 fits the (ego-motion compensated) traces and, when they can be trusted, builds its task from the
-fit. A still target degrades to classic IBVS on the points themselves (DESIGN §3); untrustworthy
-traces (too short an arc, too few markers, aliasing) give no task, so the servo brings the arm to
-rest, which keeps every stored sample valid until the markers come back.
+fit. A still target degrades to classic IBVS on the points themselves (DESIGN §3), taken as their
+window means, which average the frame noise out; untrustworthy traces (too short an arc, too few
+markers, aliasing) give no task, so the servo brings the arm to rest, which keeps every stored
+sample valid until the markers come back.
 """
 
 from __future__ import annotations
@@ -72,13 +73,18 @@ class TrajectoryLaw(ErrorLaw):
         return self._task(inp, est, info)
 
     def _still(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
-        """Classic IBVS on the points: current observations, else the traces' mean point."""
+        """Classic IBVS on the traces' mean points, else the current observations.
+
+        The mean of a still marker's window (its samples compensated into the current camera)
+        is the point with the frame noise averaged out: servoing on single noisy frames kept
+        the joints chattering at ~0.1 rad/s after convergence with 0.5 px noise (0.01 rad/s on
+        the means). Markers without a trusted mean use the current observation.
+        """
         k = inp.xy.shape[0]
         pts = inp.xy.copy()
-        unseen = ~np.all(np.isfinite(pts), axis=1)
-        if est.fit is not None and unseen.any():
+        if est.fit is not None:
             mean = est.fit.predict(0.0)[:, 0, :]
-            pts[unseen & est.valid] = mean[unseen & est.valid]
+            pts[est.valid] = mean[est.valid]
         use = np.all(np.isfinite(pts), axis=1)
         if int(use.sum()) < self._estimator().min_markers:
             return inactive(LawStatus.TOO_FEW_MARKERS, k, **info)
