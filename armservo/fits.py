@@ -287,17 +287,17 @@ def _white(d: FloatArray, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     0.5 on at least 20 pairs per lag: its motion, if any, is below the frame noise.
     """
     k, n = mask.shape
-    white = np.ones(k, dtype=bool)
-    c0 = np.sum(d * d, axis=(1, 2)) / np.maximum(mask.sum(axis=1), 1)
+    c0 = np.einsum("knc,knc->k", d, d) / np.maximum(np.count_nonzero(mask, axis=1), 1)
+    white = c0 > 0.0
     for lag in range(1, 5):
+        if not white.any():
+            break  # the usual case, a moving target: decided at lag 1
         if n <= lag:
             return np.zeros(k, dtype=bool)
-        pair = mask[:, lag:] & mask[:, :-lag]
-        npair = pair.sum(axis=1)
-        c = np.sum(np.where(pair, np.sum(d[:, lag:] * d[:, :-lag], axis=2), 0.0), axis=1)
-        rho = c / np.maximum(npair, 1) / np.maximum(c0, 1e-300)
-        white &= (npair >= 20) & (np.abs(rho) < 0.5)
-    return white & (c0 > 0.0)
+        npair = np.count_nonzero(mask[:, lag:] & mask[:, :-lag], axis=1)
+        c = np.einsum("knc,knc->k", d[:, lag:], d[:, :-lag])  # d is 0 where missing
+        white &= (npair >= 20) & (np.abs(c) < 0.5 * npair * c0)
+    return white
 
 
 def _still(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, still_tol: float
