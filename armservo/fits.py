@@ -880,12 +880,12 @@ def fit_trajectories(
       motion seen by a still camera (noise-free samples are reproduced to ~1e-12).
 
     Status per marker, first match wins: fewer than MIN_SAMPLES[model] samples -> TOO_FEW_SAMPLES;
-    sample spread (principal RMS extent) below ``still_tol`` [normalised], or samples that are
-    white noise (no motion above the pixel noise, see :func:`_white`) -> STILL (valid, constant
-    model; e.g. a marker on the spin axis); rank loss of the normal equations (fewer than 3
-    distinct phases, or for the projective model a non-unique h3), non-finite numbers, or a
-    homography whose depth ``w`` is not positive on the whole orbit (min/max < 1e-3: the orbit
-    would pass through infinity) -> DEGENERATE;
+    sample spread (principal RMS extent) below ``still_tol`` [normalised] -> STILL (valid,
+    constant model; e.g. a marker on the spin axis; no whiteness test per marker, which would
+    also pass a short, noisy arc); rank loss of the normal equations (fewer than 3 distinct
+    phases, or for the projective model a non-unique h3), non-finite numbers, or a homography
+    whose depth ``w`` is not positive on the whole orbit (min/max < 1e-3: the orbit would pass
+    through infinity) -> DEGENERATE;
     ``coverage < min_coverage`` [rad] -> SHORT_ARC (fit kept, not valid).
     """
     if not math.isfinite(omega):
@@ -919,7 +919,7 @@ def fit_trajectories(
         ok &= np.all(np.isfinite(params), axis=(1, 2))
         coverage = _coverage(phase[None, :], mask)
     few = cnt < MIN_SAMPLES[model]
-    still = (_spread_centred(d, cnt) < still_tol) | _white(d, mask)
+    still = _spread_centred(d, cnt) < still_tol
     codes = np.select(
         [few, still, ~ok, coverage < min_coverage],
         [

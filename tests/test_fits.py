@@ -479,7 +479,7 @@ def test_too_few_samples_degenerate_and_still_markers() -> None:
 def test_rank_loss_is_degenerate() -> None:
     # at ω = π·fps every sample has phase 0 or π: fewer than 3 distinct phases
     rng = np.random.default_rng(11)
-    xy = np.cumsum(rng.normal(0, 0.01, (2, N, 2)), axis=1)  # moving (white noise alone is still)
+    xy = rng.normal(0, 0.1, (2, N, 2))
     for model in ("harmonic", "projective"):
         fit = fit_trajectories(T, xy, NYQUIST, model)  # type: ignore[arg-type]
         assert all(s is FitStatus.DEGENERATE for s in fit.status) and not fit.valid.any()
