@@ -300,19 +300,14 @@ def _white(d: FloatArray, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     return white
 
 
-def _still(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, still_tol: float
-           ) -> NDArray[np.bool_]:
-    """Markers (k,) that do not move: samples within ``still_tol`` [normalised] (:func:`_spread`)
-    or, under more pixel noise than that, samples that are white noise (:func:`_white`)."""
-    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
-    return (_spread_centred(d, mask.sum(axis=1)) < still_tol) | _white(d, mask)
-
-
 def still_markers(xy: ArrayLike, still_tol: float) -> NDArray[np.bool_]:
-    """:func:`_still` of samples (k, n, 2) [normalised] with NaN rows for missing ones (k,)."""
+    """Markers (k,) of samples (k, n, 2) [normalised] (NaN rows missing) that do not move: spread
+    within ``still_tol`` (:func:`_spread`) or, under more pixel noise than that, white noise
+    (:func:`_white`). For samples from a still camera (see :func:`estimate_omega`)."""
     arr, mask = _check_xy(xy)
-    mean, _ = _masked_mean(arr, mask)
-    return _still(arr, mask, mean, still_tol)
+    mean, cnt = _masked_mean(arr, mask)
+    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+    return (_spread_centred(d, cnt) < still_tol) | _white(d, mask)
 
 
 def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -1321,6 +1316,7 @@ def estimate_omega(
     min_coverage: float = math.pi,
     oversample: float = 4.0,
     local_only: bool = False,
+    white_still: bool = True,
 ) -> OmegaEstimate:
     """Spin rate ω [rad/s] shared by all markers of a rigid body, in ``[omega_min, omega_max]``.
 
@@ -1362,8 +1358,10 @@ def estimate_omega(
     Only ω > 0 is searched: ω and -ω fit equally well, the direction of travel lives in A / H.
     ``omega_max`` should be Nyquist, π·fps: the residual is mirror-symmetric about it for uniform
     sampling, so a best ω within 3 % of it is reported ALIASED. If every marker with ≥ 2 samples
-    spreads less than ``still_tol`` [normalised] or is white noise (:func:`_white`) the target is
-    STILL (ω = 0).
+    spreads less than ``still_tol`` [normalised] or, with ``white_still``, is white noise
+    (:func:`_white`) the target is STILL (ω = 0). Only samples seen from a still camera can be
+    called white: samples compensated across large camera motions (a wrong depth) can scatter
+    like noise around a moving orbit.
     """
     if not (math.isfinite(omega_min) and math.isfinite(omega_max) and 0.0 <= omega_min < omega_max):
         raise ValueError(f"need 0 <= omega_min < omega_max, got {omega_min}, {omega_max}")
@@ -1377,7 +1375,11 @@ def estimate_omega(
     moving = cnt >= 2
     if not moving.any():
         return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
-    if np.all(_still(arr, mask, mean, still_tol)[moving]):
+    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+    still = _spread_centred(d, cnt) < still_tol
+    if white_still:
+        still |= _white(d, mask)
+    if np.all(still[moving]):
         res = _rms(arr - mean[:, None, :], mask)
         pooled = float(np.sqrt(np.sum(res**2 * cnt) / max(int(cnt.sum()), 1)))
         return OmegaEstimate(0.0, pooled, FitStatus.STILL, 0)

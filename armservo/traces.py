@@ -381,10 +381,15 @@ class TraceEstimator:
             # circular motion; the harmonic one biases ω by several % under perspective.
             self._since_global += 1
             local = self._omega is not None and self._since_global < self.global_every
+            # Whiteness tells a still target under pixel noise only in samples from a camera
+            # that stood still (compensation with a wrong depth scatters them too).
+            at_rest = float(np.max(self.buffer.distances(camera_pose.translation, len(t)))) \
+                <= self.still_radius
             est = estimate_omega(t, xy, self.omega_min, self.omega_max,
                                  self._omega if self._omega is not None else self._omega_hint,
                                  model=self.model, still_tol=self.still_tol,
-                                 min_coverage=self.min_coverage, local_only=local)
+                                 min_coverage=self.min_coverage, local_only=local,
+                                 white_still=at_rest)
             if not local:
                 self._since_global = 0
         span = float(t[-1] - t[0])

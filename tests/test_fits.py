@@ -602,6 +602,18 @@ def test_estimate_omega_still_target() -> None:
         assert est.residual < 1e-3
 
 
+def test_estimate_omega_still_target_under_heavy_noise_only_from_a_still_camera() -> None:
+    """3 px of noise (more than still_tol): still by whiteness, unless the caller says the
+    samples were compensated across camera motion (then only the spread counts)."""
+    rng = np.random.default_rng(701)
+    xy = rng.uniform(-0.2, 0.2, (4, 1, 2)) + rng.normal(0, 3.0 / 600, (4, N, 2))
+    est = estimate_omega(T, xy, 0.1, NYQUIST, model="projective", still_tol=2e-3)
+    assert est.status is FitStatus.STILL and est.omega == 0.0
+    est = estimate_omega(T, xy, 0.1, NYQUIST, model="projective", still_tol=2e-3,
+                         white_still=False)
+    assert est.status is not FitStatus.STILL
+
+
 def test_estimate_omega_aliased_near_nyquist() -> None:
     rng = np.random.default_rng(800)
     for factor in (0.99, 1.01):  # just below and just above Nyquist: both look like ~Nyquist
