@@ -268,15 +268,6 @@ def _masked_mean(xy: FloatArray, mask: NDArray[np.bool_]) -> tuple[FloatArray, N
     return np.where(np.isfinite(mean), mean, 0.0), n
 
 
-def _spread(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray) -> FloatArray:
-    """RMS extent of each marker's samples along their principal axis [normalised] (k,).
-
-    ``sqrt(λ_max(cov))``: noise of σ per axis gives ≈ σ, a circle of radius r gives r/√2.
-    """
-    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
-    return _spread_centred(d, mask.sum(axis=1))
-
-
 def _white(d: FloatArray, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """Markers (k,) whose centred samples ``d`` (k, n, 2) (0 where missing) look like white noise.
 
@@ -302,8 +293,8 @@ def _white(d: FloatArray, mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
 
 def still_markers(xy: ArrayLike, still_tol: float) -> NDArray[np.bool_]:
     """Markers (k,) of samples (k, n, 2) [normalised] (NaN rows missing) that do not move: spread
-    within ``still_tol`` (:func:`_spread`) or, under more pixel noise than that, white noise
-    (:func:`_white`). For samples from a still camera (see :func:`estimate_omega`)."""
+    within ``still_tol`` (:func:`_spread_centred`) or, under more pixel noise than that, white
+    noise (:func:`_white`). For samples from a still camera (see :func:`estimate_omega`)."""
     arr, mask = _check_xy(xy)
     mean, cnt = _masked_mean(arr, mask)
     d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
@@ -1003,7 +994,9 @@ def _fit_projective(
 
 
 def _spread_centred(d: FloatArray, cnt: NDArray[np.int64]) -> FloatArray:
-    """:func:`_spread` of centred samples ``d`` (k, n, 2), 0 on missing rows."""
+    """RMS extent (k,) [normalised] of centred samples ``d`` (k, n, 2), 0 on missing rows, along
+    their principal axis: ``sqrt(λ_max(cov))``; noise of σ per axis gives ≈ σ, a circle of
+    radius r gives r/√2."""
     n = np.maximum(cnt, 1)
     sxx = np.sum(d[..., 0] * d[..., 0], axis=1) / n
     syy = np.sum(d[..., 1] * d[..., 1], axis=1) / n
