@@ -186,6 +186,9 @@ class TraceEstimator:
             the camera stays within this distance [m] over ``min_still_s``.
         min_revolutions: the first ω is trusted once the window spans this many revolutions.
         omega_update_s: period of the local ω refinement [s]; in between ω is held.
+        omega_markers: the ω search uses at most this many markers, those with the most samples
+            in its window (one rigid body has one ω; more markers cost time, not accuracy that
+            matters: beyond ~8 the search time grows and its p99 exceeds a 30 fps frame).
         global_search_s: period of the full-band ω search; in between ω is tracked locally [s].
         depth_from_fit: compensate with per-sample depths from the projective fit's depth profile
             (scaled to Ẑ at the reference phase) instead of one Ẑ for all.
@@ -210,6 +213,7 @@ class TraceEstimator:
         still_radius: float = 0.002,
         min_revolutions: float = 0.75,
         omega_update_s: float = 0.2,
+        omega_markers: int = 8,
         global_search_s: float = 2.0,
         depth_from_fit: bool = True,
     ) -> None:
@@ -232,6 +236,9 @@ class TraceEstimator:
         self.min_frames = max(5, math.ceil(min_window_s * self.fps))
         self.still_radius = float(still_radius)
         self.min_revolutions = float(min_revolutions)
+        if int(omega_markers) < 1:
+            raise ValueError(f"omega_markers must be >= 1, got {omega_markers}")
+        self.omega_markers = int(omega_markers)
         self.global_every = max(1, round(global_search_s / omega_update_s))
         self.local_every = max(1, round(omega_update_s * self.fps))
         self._since_global = 0
@@ -350,6 +357,14 @@ class TraceEstimator:
             est.status is not TraceStatus.OK else None
         return est
 
+    def _omega_subset(self, xy: FloatArray) -> FloatArray:
+        """The ``omega_markers`` markers (m, n, 2) of a window with the most samples."""
+        if self.k <= self.omega_markers:
+            return xy
+        seen = np.count_nonzero(np.all(np.isfinite(xy), axis=2), axis=1)
+        keep = np.sort(np.argsort(-seen, kind="stable")[:self.omega_markers])
+        return xy[keep]
+
     def _estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         n = len(self.buffer)
         none = np.zeros(self.k, dtype=bool)
@@ -385,7 +400,7 @@ class TraceEstimator:
             # that stood still (compensation with a wrong depth scatters them too).
             at_rest = float(np.max(self.buffer.distances(camera_pose.translation, len(t)))) \
                 <= self.still_radius
-            est = estimate_omega(t, xy, self.omega_min, self.omega_max,
+            est = estimate_omega(t, self._omega_subset(xy), self.omega_min, self.omega_max,
                                  self._omega if self._omega is not None else self._omega_hint,
                                  model=self.model, still_tol=self.still_tol,
                                  min_coverage=self.min_coverage, local_only=local,

@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import armservo.traces as traces_mod
 from armservo.traces import TraceBuffer, TraceEstimator, TraceStatus
 
 FPS = 30.0
@@ -175,3 +176,34 @@ def test_before_omega_is_trusted_the_search_runs_every_update_period(
     assert searching / 6 - 1 <= len(calls) <= searching / 6 + 1
     assert np.all(np.diff(calls) == 6)
 
+
+
+def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """6 markers (two copies of the 3 circles, one copy half hidden), omega_markers=3: the search
+    sees the 3 fully observed markers, and ω is still right."""
+    rate = 0.8
+    est = TraceEstimator(6, FPS, omega_markers=3)
+    cam = pin.SE3.Identity()
+    t = np.arange(0, 10.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    rows: list[int] = []
+    real = traces_mod.estimate_omega
+
+    def spy(t_: np.ndarray, xy: np.ndarray, *a, **k):  # type: ignore[no-untyped-def]
+        rows.append(xy.shape[0])
+        assert np.all(np.isfinite(xy[:, -1]))  # the hidden copies are not among them
+        return real(t_, xy, *a, **k)
+
+    monkeypatch.setattr(traces_mod, "estimate_omega", spy)
+    rng = np.random.default_rng(3)
+    for i, ti in enumerate(t):
+        xy = project(pts[i], cam)
+        both = np.vstack([xy, xy + 0.01]) + rng.normal(scale=0.5 / 600, size=(6, 2))
+        if i % 2:
+            both[3:] = np.nan  # the copies are seen every other frame
+        est.push(ti, both, cam)
+        out = est.estimate(cam, 0.5)
+    assert rows and set(rows) == {3}
+    assert out.status is TraceStatus.OK and abs(out.omega - rate) < 0.01 * rate
+    with pytest.raises(ValueError, match="omega_markers"):
+        TraceEstimator(3, FPS, omega_markers=0)
