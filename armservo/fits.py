@@ -628,10 +628,11 @@ class TrajectoryFit:
     def ellipse_params(self, only_valid: bool = True) -> tuple[FloatArray, NDArray[np.bool_]]:
         """:meth:`ellipses` as arrays, all markers at once: ``(x0, y0, a, b, α)`` (k, 5) and a
         mask (k,) of the markers that have one (parameters 0 elsewhere)."""
-        codes = np.array([_STATUS_CODES.index(st) for st in self.status], dtype=np.int64)
-        usable = codes == _code(FitStatus.OK)
+        # valid = OK or STILL; a STILL marker's constant model has no ellipse and is rejected
+        # by the geometry below, so no per-marker status lookup on the hot path
+        usable = self.valid.copy()
         if not only_valid:
-            usable |= codes == _code(FitStatus.SHORT_ARC)
+            usable |= np.array([st is FitStatus.SHORT_ARC for st in self.status], dtype=bool)
         if self.model == "static" or not usable.any():
             return np.zeros((self.k, 5)), np.zeros(self.k, dtype=bool)
         if self.model == "harmonic":

@@ -471,6 +471,8 @@ def test_too_few_samples_degenerate_and_still_markers() -> None:
         np.testing.assert_allclose(fit.tangent([0.0, 1.0])[3], 0.0, atol=1e-15)
         assert fit.status[4] is FitStatus.OK
         assert list(fit.valid) == [False, False, False, True, True]
+        # only the OK marker has an ellipse: the still one is valid but constant
+        assert fit.ellipse_params()[1].tolist() == [False, False, False, False, True]
         assert all_finite(fit)
         np.testing.assert_allclose(fit.predict(0.0)[2], 0.0)  # no sample: predicts 0
         np.testing.assert_allclose(fit.predict(3.0)[0], np.nanmean(xy[0], axis=0)[None])
