@@ -297,8 +297,15 @@ def still_markers(xy: ArrayLike, still_tol: float) -> NDArray[np.bool_]:
     noise (:func:`_white`). For samples from a still camera (see :func:`estimate_omega`)."""
     arr, mask = _check_xy(xy)
     mean, cnt = _masked_mean(arr, mask)
+    return _still(arr, mask, mean, cnt, still_tol)
+
+
+def _still(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, cnt: NDArray[np.int64],
+           still_tol: float, white: bool = True) -> NDArray[np.bool_]:
+    """:func:`still_markers` of checked samples (``white=False``: the spread test only)."""
     d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
-    return (_spread_centred(d, cnt) < still_tol) | _white(d, mask)
+    still = _spread_centred(d, cnt) < still_tol
+    return still | _white(d, mask) if white else still
 
 
 def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -1369,11 +1376,7 @@ def estimate_omega(
     moving = cnt >= 2
     if not moving.any():
         return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
-    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
-    still = _spread_centred(d, cnt) < still_tol
-    if white_still:
-        still |= _white(d, mask)
-    if np.all(still[moving]):
+    if np.all(_still(arr, mask, mean, cnt, still_tol, white_still)[moving]):
         res = _rms(arr - mean[:, None, :], mask)
         pooled = float(np.sqrt(np.sum(res**2 * cnt) / max(int(cnt.sum()), 1)))
         return OmegaEstimate(0.0, pooled, FitStatus.STILL, 0)

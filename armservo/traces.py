@@ -326,8 +326,7 @@ class TraceEstimator:
         last = min(len(self.buffer), max(5, math.ceil(self.min_still_s * self.fps)))
         t, xy = self._window(camera_pose, depth, last)
         fit = static_fit(t, xy)
-        moved = float(np.max(self.buffer.distances(camera_pose.translation, last)))
-        if moved > self.still_radius:
+        if not self._camera_stayed(camera_pose, last):
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t),
                                  float(t[-1] - t[0]))
         # Hysteresis: leaving "still" takes twice the motion that entering it allows, so that
@@ -356,6 +355,12 @@ class TraceEstimator:
         self._pending = est if self._omega is None and not self._still and \
             est.status is not TraceStatus.OK else None
         return est
+
+    def _camera_stayed(self, camera_pose: pin.SE3, last: int) -> bool:
+        """True if the camera stayed within ``still_radius`` of where it is over the newest
+        ``last`` frames (their samples are then as good as uncompensated)."""
+        return float(np.max(self.buffer.distances(camera_pose.translation, last))) \
+            <= self.still_radius
 
     def _omega_subset(self, xy: FloatArray) -> FloatArray:
         """The ``omega_markers`` markers (m, n, 2) of a window with the most samples."""
@@ -398,8 +403,7 @@ class TraceEstimator:
             local = self._omega is not None and self._since_global < self.global_every
             # Whiteness tells a still target under pixel noise only in samples from a camera
             # that stood still (compensation with a wrong depth scatters them too).
-            at_rest = float(np.max(self.buffer.distances(camera_pose.translation, len(t)))) \
-                <= self.still_radius
+            at_rest = self._camera_stayed(camera_pose, len(t))
             est = estimate_omega(t, self._omega_subset(xy), self.omega_min, self.omega_max,
                                  self._omega if self._omega is not None else self._omega_hint,
                                  model=self.model, still_tol=self.still_tol,
