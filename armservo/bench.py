@@ -1,7 +1,11 @@
 """Per-tick latency of the servo step, by stage, against a pink reference (``armservo bench``).
 
-Runs the phase law in continuous mode on a spinning satellite mock-up until the traces are
-trusted, then times ``VisualServo.step`` over many ticks and, through timing wrappers installed
+Runs the phase law in continuous mode on a spinning satellite mock-up, then times
+``VisualServo.step`` over many ticks in one of two regimes (:data:`REGIMES`): ``approach``
+(from the moment the traces are trusted, the arm converging: every frame refits its traces
+while the camera moves) and ``goal`` (from the moment the desired view is held, the arm
+following the spin at the goal: the fit is mostly carried between ω updates, see
+``TraceEstimator(carry=...)``). Through timing wrappers installed
 only for the measurement, its stages: camera kinematics, ego-motion compensation, the ω search,
 the trajectory fits, the error law, and the QP (cost and solve). Reports median / p90 / p99 [ms].
 
@@ -44,6 +48,12 @@ STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "error
           "qp_solve")
 #: Backends benchmarked by default, those installed (osqp always is).
 DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
+#: Timing regimes: ``approach`` starts 1.5 revolutions in (traces trusted, arm converging),
+#: ``goal`` once the servo's image error stayed under :data:`GOAL_PX` for a second.
+REGIMES = ("approach", "goal")
+GOAL_PX = 1.0
+#: The most simulated time [s] the ``goal`` regime waits for the goal before timing anyway.
+GOAL_WAIT_S = 120.0
 #: Our full step's median over pink's step median, per backend, that a case must not exceed.
 #: Backends not listed (proxqp...) are reported without a target.
 TARGETS: dict[str, float] = {"osqp": 0.5, "daqp": 1.0}
@@ -69,6 +79,11 @@ class BenchCase:
     markers: int = 4
     window_revolutions: float = 1.0
     solver: str = "osqp"
+    regime: str = "approach"
+
+    def __post_init__(self) -> None:
+        if self.regime not in REGIMES:
+            raise ValueError(f"unknown regime {self.regime!r}; known: {', '.join(REGIMES)}")
 
 
 @dataclass(frozen=True)
@@ -77,19 +92,24 @@ class BenchResult:
 
     Some stages run only every few ticks (the ω search): their mean is the amortised cost.
     ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
-    decelerates instead of following the backend), ``qp_detail`` the backend's status texts."""
+    decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
+    ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
+    simulated time [s] at which timing started."""
 
     case: BenchCase
     ticks: int
     stats: dict[str, Stats] = field(default_factory=dict)
     qp_failed: int = 0
     qp_detail: dict[str, int] = field(default_factory=dict)
+    carried: int = 0
+    start_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {"case": asdict(self.case), "ticks": self.ticks,
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
-                "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail)}
+                "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail),
+                "carried": self.carried, "start_s": self.start_s}
 
 
 @dataclass(frozen=True)
@@ -242,11 +262,13 @@ def _stats(seconds: Sequence[float]) -> Stats:
 
 
 def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
-    """Bring the servo to steady tracking, then time ``ticks`` steps (each stage per tick).
+    """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
     Args:
-        case: robot, marker count, trajectory window [rev] and QP backend.
-        ticks: timed ticks, after a warm-up of 1.5 revolutions.
+        case: robot, marker count, trajectory window [rev], QP backend and regime: timing
+            starts after 1.5 revolutions (``approach``), or once the image error stayed under
+            :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later).
+        ticks: timed ticks.
         rate: spin rate of the target [rad/s].
     """
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
@@ -254,30 +276,38 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     servo = sc.servo(law="phase", solver=case.solver, window_revolutions=case.window_revolutions)
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
-    warmup = round(1.5 * 2 * math.pi / rate / servo.dt)  # traces trusted after ~0.75 rev
+    fps = 1.0 / servo.dt
+    warmup = round(1.5 * 2 * math.pi / rate * fps)  # traces trusted after ~0.75 rev
+    wait = warmup + (round(GOAL_WAIT_S * fps) if case.regime == "goal" else 0)
     steps: list[float] = []
     per_stage: dict[str, list[float]] = defaultdict(list)
     details: Counter[str] = Counter()
     qp_results: list[QPResult] = []
-    for i in range(warmup + ticks):
+    start, held, carried, i = -1, 0, 0, 0
+    while start < 0 or i < start + ticks:
         t = i * servo.dt
         px = world.observe(t, q)
         log: dict[str, float] = defaultdict(float)
-        if i >= warmup:
+        if start >= 0:
             with _timed(log, qp_results):
                 t0 = time.perf_counter()
                 out = servo.step(t, q, px)
                 steps.append(time.perf_counter() - t0)
             for s in STAGES:
                 per_stage[s].append(log[s])
+            carried += out.info.get("refitted") is False
         else:
             out = servo.step(t, q, px)
+            held = held + 1 if out.image_error_px < GOAL_PX else 0
+            if i + 1 >= warmup and (case.regime == "approach" or held >= fps or i + 1 >= wait):
+                start = i + 1
         q = sc.arm.integrate(q, out.qdot, servo.dt)
+        i += 1
 
     details.update(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
-    return BenchResult(case, ticks, stats, failed, dict(details))
+    return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt)
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -416,19 +446,23 @@ def _markdown(head: Sequence[str], rows: Sequence[Sequence[str]], right: int) ->
 def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
-    head = ["robot", "markers", "window [rev]", "solver", "step median", "p90", "p99", *STAGES,
-            "QP failed"]
+    head = ["robot", "markers", "window [rev]", "solver", "regime", "step median", "p90", "p99",
+            "mean", *STAGES, "carried", "QP failed"]
     rows = []
     for r in results:
         c = r.case
-        m, p90, p99, _ = r.stats["step"]
-        rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, f"{m:.2f}",
-                     f"{p90:.2f}", f"{p99:.2f}", *(f"{r.stats[s][3]:.3f}" for s in STAGES),
+        m, p90, p99, mean = r.stats["step"]
+        rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, c.regime,
+                     f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
+                     *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
-    return ("Servo step [ms] (phase law, steady tracking): median / p90 / p99 of the full step; "
-            "stage columns are means per tick (the ω search runs every few ticks: amortised); "
-            "QP failed: solves whose result the QP guard rejected (the arm then decelerates).\n"
-            + _markdown(head, rows, right=4))
+    return ("Servo step [ms] (phase law): median / p90 / p99 / mean of the full step; stage "
+            "columns are means per tick (the ω search and the refits run every few ticks when "
+            "the fit is carried: amortised); regime: approach (timed from 1.5 rev, the arm "
+            "converging) or goal (timed once the desired view is held); carried: ticks whose "
+            "fit was carried, not refitted; QP failed: solves whose result the QP guard "
+            "rejected (the arm then decelerates).\n"
+            + _markdown(head, rows, right=5))
 
 
 def format_pink_table(pink: Sequence[PinkResult]) -> str:
@@ -448,17 +482,17 @@ def format_pink_table(pink: Sequence[PinkResult]) -> str:
 
 def format_comparison(comparisons: Sequence[Comparison]) -> str:
     """The "vs pink" section: ratio of medians per case, its target and PASS / MISS."""
-    head = ["robot", "markers", "window [rev]", "solver", "ours", "pink", "ratio", "target",
-            "result"]
+    head = ["robot", "markers", "window [rev]", "solver", "regime", "ours", "pink", "ratio",
+            "target", "result"]
     rows = []
     for c in comparisons:
         k = c.case
         target = "report only" if c.target is None else f"<= {c.target:g}"
         result = "-" if c.passed is None else ("PASS" if c.passed else "MISS")
-        rows.append([k.robot, str(k.markers), f"{k.window_revolutions:g}", k.solver,
+        rows.append([k.robot, str(k.markers), f"{k.window_revolutions:g}", k.solver, k.regime,
                      f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}", target, result])
     return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend)\n"
-            + _markdown(head, rows, right=4))
+            + _markdown(head, rows, right=5))
 
 
 def format_report(report: BenchReport) -> str:

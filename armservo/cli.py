@@ -139,6 +139,7 @@ def _csv(kind: Callable[[str], Any]) -> Callable[[str], tuple[Any, ...]]:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from armservo.bench import (
         DEFAULT_SOLVERS,
+        REGIMES,
         BenchCase,
         BenchResult,
         PinkResult,
@@ -168,13 +169,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise UsageError(f"cannot write {args.json}: {exc}") from None
     for note in skipped:
         print(f"armservo bench: {note}", file=sys.stderr)
-    cases = [BenchCase(r, m, w, s) for r in args.robots for m in args.markers
-             for w in args.windows for s in solvers]
+    unknown = [r for r in args.regimes if r not in REGIMES]
+    if unknown:
+        raise UsageError(f"unknown regime {unknown[0]!r}; known: {', '.join(REGIMES)}")
+    cases = [BenchCase(r, m, w, s, g) for r in args.robots for m in args.markers
+             for w in args.windows for s in solvers for g in args.regimes]
 
     def progress(res: BenchResult) -> None:
         c, (med, p90, p99, _) = res.case, res.stats["step"]
-        print(f"  {c.robot} {c.markers} markers, window {c.window_revolutions:g} rev, {c.solver}: "
-              f"step median {med:.2f} ms, p90 {p90:.2f} ms, p99 {p99:.2f} ms", flush=True)
+        print(f"  {c.robot} {c.markers} markers, window {c.window_revolutions:g} rev, {c.solver}, "
+              f"{c.regime}: step median {med:.2f} ms, p90 {p90:.2f} ms, p99 {p99:.2f} ms",
+              flush=True)
 
     def pink_progress(ref: PinkResult) -> None:
         med, p90, p99, _ = ref.stats["step"]
@@ -308,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--solvers", type=_csv(str), default=None,
                    help="comma-separated QP backends (default osqp,daqp,proxqp; those not "
                         "installed are skipped with a message)")
+    p.add_argument("--regimes", type=_csv(str), default=("approach", "goal"),
+                   help="comma-separated timing regimes: approach (from 1.5 rev, the arm "
+                        "converging), goal (once the desired view is held)")
     p.add_argument("--ticks", type=int, default=300,
                    help="timed ticks per case and per pink reference (after warm-up)")
     p.add_argument("--no-pink", action="store_true", help="do not run the pink reference")

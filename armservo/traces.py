@@ -130,6 +130,41 @@ class TraceBuffer:
         return out
 
 
+def world_orbits(fit: TrajectoryFit, camera_pose: pin.SE3, depth: float | FloatArray,
+                 ref_phase: float | None) -> FloatArray:
+    """The 3D orbits (k, 3, 3) [m] of a projective fit made in camera ``camera_pose``.
+
+    A projective trajectory ``x̃(φ) ≃ H u(φ)``, ``u = [cos φ, sin φ, 1]ᵀ``, is the image of the
+    circle ``X_c(φ) = s H u(φ)`` for some scale s: its homogeneous depth ``w = H[2]·u`` is the
+    marker's depth up to s. With the depth [m] (scalar or (k,)) equal to Ẑ at the reference phase (the phase
+    law's τ*; None: the orbit's mean depth, ``w = H[2, 2]``), ``s = Ẑ / w_ref``, and in the world
+    frame ``X_w(φ) = R X_c + p = M u(φ)`` with ``M = s R H + p e₃ᵀ`` (``u₃ = 1``).
+    """
+    H = np.asarray(fit.params)
+    h3 = H[:, 2, :]
+    if ref_phase is None:
+        w_ref = h3[:, 2]
+    else:
+        w_ref = h3[:, 0] * math.cos(ref_phase) + h3[:, 1] * math.sin(ref_phase) + h3[:, 2]
+    # (a marker with no depth at the reference phase is not valid: any finite scale will do)
+    scale = depth / np.where(w_ref > 1e-9, w_ref, 1.0)
+    M = (np.asarray(camera_pose.rotation) @ H) * scale[:, None, None]
+    M[:, :, 2] += np.asarray(camera_pose.translation)
+    return M
+
+
+def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
+    """Projective parameters (k, 3, 3) of the world orbits ``M`` (:func:`world_orbits`) seen
+    from camera ``camera_pose``: ``X = Rᵀ(M u - p) = (RᵀM - Rᵀp e₃ᵀ) u``, so ``H ∝ RᵀM - Rᵀp e₃ᵀ``,
+    normalised like a fit (unit Frobenius norm, ``H[2, 2] > 0``)."""
+    Rt = np.asarray(camera_pose.rotation).T
+    H = Rt @ M
+    H[:, :, 2] -= Rt @ np.asarray(camera_pose.translation)
+    norm = np.sqrt(np.einsum("kij,kij->k", H, H))
+    H /= np.where(H[:, 2, 2] < 0.0, -norm, norm)[:, None, None]
+    return H
+
+
 class TraceStatus(str, enum.Enum):
     """Whether the traces can be trusted this frame."""
 
@@ -155,6 +190,8 @@ class TraceEstimate:
         valid: (k,) markers whose fit is trusted.
         n_frames: frames used.
         span_s: time spanned by the frames used [s].
+        refitted: True if the trajectories were fitted on this frame's window; False if the
+            last fit was carried into the current camera (see ``TraceEstimator(carry=...)``).
     """
 
     status: TraceStatus
@@ -163,6 +200,7 @@ class TraceEstimate:
     valid: NDArray[np.bool_]
     n_frames: int
     span_s: float
+    refitted: bool = True
 
 
 class TraceEstimator:
@@ -192,6 +230,19 @@ class TraceEstimator:
         global_search_s: period of the full-band ω search; in between ω is tracked locally [s].
         depth_from_fit: compensate with per-sample depths from the projective fit's depth profile
             (scaled to Ẑ at the reference phase) instead of one Ẑ for all.
+        carry: between ω updates (every ``omega_update_s``), carry the last trusted fit into
+            the current camera instead of refitting the window: the fit's orbits in 3D (its
+            depth profile at the scale of the compensation, :func:`world_orbits`) seen from
+            the camera where it is now (:func:`orbits_in_camera`). That is the compensation
+            of the fitted model rather than of every sample, with the same depths: a few
+            3x3 products instead of a fit. Used with the projective model, compensation and
+            ``depth_from_fit`` (the depths it needs); otherwise every frame is refitted.
+        carry_radius: the fit is carried only while the camera stays this close to where it
+            was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
+            frame is refitted: a refit of a marginal window (short arcs compensated across
+            large motions) can say "too few" where the carried fit would keep the arm moving
+            on it (phase/continuous sweep of 48 runs: 40 successes with 5 mm or 2 cm, 33
+            when always carrying, 38 when never carrying).
     """
 
     def __init__(
@@ -216,6 +267,8 @@ class TraceEstimator:
         omega_markers: int = 8,
         global_search_s: float = 2.0,
         depth_from_fit: bool = True,
+        carry: bool = True,
+        carry_radius: float = 0.02,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
@@ -245,6 +298,12 @@ class TraceEstimator:
         self._since_local = 0
         self.buffer = TraceBuffer(self.k, max(2, math.ceil(max_window_s * self.fps)))
         self.depth_from_fit = bool(depth_from_fit)
+        self.carry = bool(carry) and self.compensate and self.depth_from_fit \
+            and model == "projective"
+        self.carry_radius = float(carry_radius)
+        # world orbits of the last trusted fit, its estimate (refitted=False), the camera pose
+        # and depth estimate it was made with
+        self._carried: tuple[FloatArray, TraceEstimate, pin.SE3, float] | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None
         self._still = False
@@ -262,12 +321,14 @@ class TraceEstimator:
         self._still = False
         self._fit_prev = None
         self._ref_phase = None
+        self._carried = None
 
     def clear_samples(self) -> None:
         """Forget the samples; the rate estimate becomes a mere hint for the next search, so the
         new window must again span ``min_revolutions`` before ω is trusted."""
         self.buffer.clear()
         self._fit_prev = None
+        self._carried = None
         self._pending = None
         if self._omega is not None:
             self._omega_hint = self._omega
@@ -385,8 +446,12 @@ class TraceEstimator:
         last = self._frames_for(self._omega, self.omega_window_revolutions) if self._omega else None
         fresh = self.buffer.newest_seen()
         self._since_local += 1
+        carried, self._carried = self._carried, None  # kept only by a trusted refit
         xy: FloatArray | None
         if self._omega and (not fresh or self._since_local < self.local_every):
+            if carried is not None and self._near(carried[2], camera_pose, carried[3]):
+                self._carried = carried
+                return self._carry(camera_pose)
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
             # keep it and only refit the trajectories. The long window is only needed by the
             # ω search: here its times alone give n_frames and span.
@@ -457,4 +522,25 @@ class TraceEstimator:
         # rate from a short, early window must not lock the estimator onto its own window.
         self._omega = omega
         self._fit_prev = fit
+        if self.carry:
+            M = world_orbits(fit, camera_pose, depth, self._ref_phase)
+            self._carried = (M, TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span,
+                                              refitted=False), camera_pose.copy(), depth)
         return TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span)
+
+    def _near(self, fit_pose: pin.SE3, camera_pose: pin.SE3, depth: float) -> bool:
+        """True if the camera is within ``carry_radius`` of ``fit_pose``."""
+        dp = np.asarray(camera_pose.translation) - np.asarray(fit_pose.translation)
+        # rotation angle from the trace of Rᵀ R' (cheaper than log3; precise enough here)
+        c = 0.5 * (float(np.vdot(fit_pose.rotation, camera_pose.rotation)) - 1.0)
+        angle = math.acos(min(max(c, -1.0), 1.0))
+        return math.sqrt(float(dp @ dp)) + depth * angle <= self.carry_radius
+
+    def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
+        """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
+        assert self._carried is not None
+        M, est, _, _ = self._carried
+        assert est.fit is not None
+        H = orbits_in_camera(M, camera_pose)
+        H.flags.writeable = False  # like every fit's arrays
+        return replace(est, fit=replace(est.fit, params=H))

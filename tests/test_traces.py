@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 
 import armservo.traces as traces_mod
+from armservo.fits import TrajectoryFit, fit_trajectories, trajectory_points
 from armservo.traces import TraceBuffer, TraceEstimator, TraceStatus
 
 FPS = 30.0
@@ -207,3 +208,93 @@ def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.Monkey
     assert out.status is TraceStatus.OK and abs(out.omega - rate) < 0.01 * rate
     with pytest.raises(ValueError, match="omega_markers"):
         TraceEstimator(3, FPS, omega_markers=0)
+
+
+def _orbit_fit(pose: pin.SE3, rate: float = 0.8) -> tuple[np.ndarray, TrajectoryFit]:
+    """Noise-free projective fit, seen from ``pose``, of the markers of :func:`circle_points`."""
+    t = np.arange(0.0, 8.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    xy = np.stack([project(p, pose) for p in pts], axis=1)  # (k, n, 2)
+    return t, fit_trajectories(t, xy, rate, "projective", t_ref=float(t[-1]))
+
+
+def test_a_fit_carried_into_another_camera_is_exact_with_the_true_depth() -> None:
+    """world_orbits + orbits_in_camera: the orbits seen from a camera that moved (5 cm, 0.2 rad)
+    are the exact images of the 3D circles when the depth at the reference phase is right."""
+    pose_a = pin.SE3(pin.exp3(np.array([0.05, -0.1, 0.02])), np.array([0.01, 0.02, -0.03]))
+    pose_b = pin.SE3(pin.exp3(np.array([-0.1, 0.15, 0.05])), np.array([0.04, -0.02, 0.02]))
+    t, fit = _orbit_fit(pose_a)
+    assert fit.valid.all()
+    ref = 1.0  # phase at which the depth is given
+    t_ref = fit.t_ref + ref / fit.omega
+    P_ref = circle_points(np.array([t_ref]), fit.omega)[0]
+    depth = ((P_ref - pose_a.translation) @ pose_a.rotation)[:, 2]
+    M = traces_mod.world_orbits(fit, pose_a, depth, ref)
+    H = traces_mod.orbits_in_camera(M, pose_b)
+    phases = fit.phase_at(t[::10])
+    got = trajectory_points("projective", H, phases, tangent=False)[0]
+    want = np.stack([project(p, pose_b) for p in circle_points(t[::10], fit.omega)], axis=1)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    # the same normalisation as a fit: unit Frobenius norm, positive H[2, 2]
+    np.testing.assert_allclose(np.linalg.norm(H, axis=(1, 2)), 1.0)
+    assert np.all(H[:, 2, 2] > 0)
+    # M is the world orbit itself: M u(φ) is the marker's 3D position
+    u = np.array([math.cos(ref), math.sin(ref), 1.0])
+    np.testing.assert_allclose(M @ u, P_ref, atol=1e-9)
+
+
+def test_a_fit_carried_back_to_its_own_camera_is_unchanged_whatever_the_depth() -> None:
+    pose = pin.SE3(pin.exp3(np.array([0.05, -0.1, 0.02])), np.array([0.01, 0.02, -0.03]))
+    _, fit = _orbit_fit(pose)
+    for depth, ref in ((0.2, None), (1.5, 2.0)):
+        H = traces_mod.orbits_in_camera(traces_mod.world_orbits(fit, pose, depth, ref), pose)
+        np.testing.assert_allclose(H, fit.params, atol=1e-12)
+
+
+def test_between_omega_updates_the_fit_is_carried_and_matches_a_refit() -> None:
+    """A camera moving at 1 cm/s toward a spinning target: with ``carry`` the estimator refits
+    every ω update (0.2 s) and carries the fit in between; the carried orbits agree with a
+    refit of the same window (carry=False) to a fraction of a pixel."""
+    rate = 0.8
+    t = np.arange(0, 16.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    carry, refit = TraceEstimator(3, FPS), TraceEstimator(3, FPS, carry=False)
+    refitted, worst = [], 0.0
+    for i, ti in enumerate(t):
+        cam = pin.SE3(pin.exp3(np.array([0.0, 0.01 * ti, 0.0])),
+                      np.array([0.0, 0.0, 0.01 * max(ti - 8.0, 0.0)]))
+        xy = project(pts[i], cam)
+        carry.push(ti, xy, cam)
+        refit.push(ti, xy, cam)
+        ea, eb = carry.estimate(cam, 0.5), refit.estimate(cam, 0.5)
+        assert ea.status is eb.status
+        assert eb.refitted
+        if ea.status is not TraceStatus.OK or ti < 8.0:
+            continue
+        refitted.append(ea.refitted)
+        assert ea.fit is not None and eb.fit is not None
+        # (the carried fit keeps the phase origin t_ref of its refit: compare at equal times)
+        times = ti + np.linspace(0.0, 2 * math.pi / rate, 12)
+        pa, pb = ea.fit.predict(ea.fit.phase_at(times)), eb.fit.predict(eb.fit.phase_at(times))
+        worst = max(worst, float(np.max(np.abs(pa - pb))))
+    assert len(refitted) == 240
+    # one refit per ω update (6 frames at 30 fps), carried in between
+    assert 35 <= sum(refitted) <= 45 and sum(refitted) < len(refitted) / 5
+    assert worst * 600 < 0.5, f"carried orbits {worst * 600:.3f} px from a refit"
+
+
+def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() -> None:
+    rate = 0.8
+    t = np.arange(0, 9.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    est = TraceEstimator(3, FPS, carry_radius=0.005)
+    still, moving = [], []
+    for i, ti in enumerate(t):
+        # 20 cm/s from 8 s on: 6.7 mm per frame, more than carry_radius
+        cam = pin.SE3(np.eye(3), np.array([0.2 * max(ti - 8.0, 0.0), 0.0, 0.0]))
+        est.push(ti, project(pts[i], cam), cam)
+        e = est.estimate(cam, 0.5)
+        if e.status is TraceStatus.OK:
+            (moving if ti > 8.0 else still).append(e.refitted)
+    assert len(still) > 60 and sum(still) < len(still) / 4  # carried while still
+    assert len(moving) == 29 and all(moving)

@@ -55,12 +55,16 @@ def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
     return _align(predict, point or _point_from(predict, tangent), desired, grid, iterations)[0]
 
 
-def _align(predict: Any, point: Point, desired: np.ndarray, grid: int, iterations: int
-           ) -> tuple[float, np.ndarray, np.ndarray]:
-    """τ* and ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) from the last evaluation."""
-    taus = np.arange(grid) * (2 * np.pi / grid)
-    cost = np.sum((predict(taus) - desired[:, None, :]) ** 2, axis=(0, 2))
-    tau = float(taus[int(np.argmin(cost))])
+def _align(predict: Any, point: Point, desired: np.ndarray, grid: int, iterations: int,
+           start: float | None = None) -> tuple[float, np.ndarray, np.ndarray]:
+    """τ* and ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) from the last evaluation; from the grid's best
+    phase, or from ``start`` [rad] (a warm start: no grid) when given."""
+    if start is None:
+        taus = np.arange(grid) * (2 * np.pi / grid)
+        cost = np.sum((predict(taus) - desired[:, None, :]) ** 2, axis=(0, 2))
+        tau = float(taus[int(np.argmin(cost))])
+    else:
+        tau = float(start)
     step_max = 2 * np.pi / grid
     x, d = point(tau)
     for _ in range(iterations):
@@ -73,7 +77,7 @@ def _align(predict: Any, point: Point, desired: np.ndarray, grid: int, iteration
 
 
 def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | np.ndarray,
-               grid: int = 72, point: Point | None = None
+               grid: int = 72, point: Point | None = None, start: float | None = None
                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """The phase-aligned task of m markers.
 
@@ -83,11 +87,14 @@ def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | n
         depth: depth estimate(s) [m], scalar or (m,).
         grid: phase grid of the τ* search.
         point: faster single-phase evaluator (see :func:`align_phase`).
+        start: warm start of τ* [rad]: refine from there instead of searching the grid (for
+            a model that moved little since τ* was last found on the grid).
 
     Returns:
         ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
     """
-    tau, x_hat, d = _align(predict, point or _point_from(predict, tangent), desired, grid, 4)
+    tau, x_hat, d = _align(predict, point or _point_from(predict, tangent), desired, grid,
+                           4 if start is None else 2, start)
     t_vec = d.ravel()
     e = (x_hat - desired).ravel()
     L = point_interaction(x_hat, depth)
@@ -97,14 +104,20 @@ def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | n
         L = L - np.outer(t_hat, t_hat @ L)
         # The projection leaves one weak direction, the orbit about the spin axis. It is
         # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
-        # would turn fit noise into large motions along the orbit. Make the symmetry exact.
-        U, S, Vt = np.linalg.svd(L, full_matrices=False)
-        L = L - S[-1] * np.outer(U[:, -1], Vt[-1])
+        # would turn fit noise into large motions along the orbit. Make the symmetry exact:
+        # L - σ₆u₆v₆ᵀ = L(I - v₆v₆ᵀ), v₆ the eigenvector of LᵀL of the smallest eigenvalue
+        # (a 6x6 eigh: cheaper than the SVD of L).
+        v = np.linalg.eigh(L.T @ L)[1][:, 0]
+        L = L - np.outer(L @ v, v)
     return tau, x_hat, e, L
 
 
 class PhaseLaw(TrajectoryLaw):
     """Phase-aligned trajectory error (see module docstring).
+
+    τ* is searched on the grid whenever the trajectories were refitted; while the traces
+    carry their last fit into the moving camera (``TraceEstimate.refitted`` False), the model
+    moves a little per frame and τ* is refined from the previous frame's value.
 
     Args:
         grid: phase grid size of the τ* search.
@@ -116,6 +129,11 @@ class PhaseLaw(TrajectoryLaw):
     def __init__(self, grid: int = 72, **trace_options: Any) -> None:
         super().__init__(**trace_options)
         self.grid = int(grid)
+        self._tau: float | None = None
+
+    def reset(self) -> None:
+        super().reset()
+        self._tau = None
 
     def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
         fit = est.fit
@@ -134,8 +152,10 @@ class PhaseLaw(TrajectoryLaw):
         def point(tau: float) -> tuple[np.ndarray, np.ndarray]:
             return trajectory_point(fit.model, params, tau)
 
+        start = None if est.refitted else self._tau
         tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid,
-                                      point=point)
+                                      point=point, start=start)
+        self._tau = tau
         k = inp.xy.shape[0]
         features = np.full((k, 2), np.nan)
         features[v] = x_hat
