@@ -313,11 +313,12 @@ class VisualServo:
 
     def _nullspace(self, J: FloatArray) -> FloatArray:
         """Orthonormal basis (r, n) of the null space of the task Jacobian."""
-        # Only Vt is needed: the thin SVD has it whole (n x n) when J has at least n rows, and
-        # skips the (m x m) U of the full one.
-        _, S, Vt = np.linalg.svd(J, full_matrices=J.shape[0] < J.shape[1])
-        rank = int(np.sum(1e-6 * max(S[0], 1e-12) < S)) if S.size else 0
-        return Vt[rank:]
+        # The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
+        # ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e.
+        # σ² > 1e-12 σ²_max, well above the eigenvalues' round-off (~1e-16 σ²_max).
+        lam, V = np.linalg.eigh(J.T @ J)
+        null = int(np.sum(lam <= 1e-12 * max(lam[-1], 1e-24))) if lam.size else 0
+        return V[:, :null].T
 
     def bounds(self, q: ArrayLike) -> VelocityBounds:
         """The velocity bounds the next step would use at posture q (for inspection)."""

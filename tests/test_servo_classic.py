@@ -392,3 +392,16 @@ def test_random_pixels_never_raise_and_commands_stay_admissible(
         assert np.all(np.isfinite(out.camera_twist))
         assert 0 <= out.n_visible <= 4
         t += servo.dt
+
+
+@pytest.mark.parametrize(("rows", "rank"), [(8, 5), (8, 7), (6, 6), (3, 2), (0, 0)])
+def test_posture_nullspace_is_an_orthonormal_basis_of_the_task_null_space(
+        scene: Scenario, rows: int, rank: int) -> None:
+    rng = np.random.default_rng(rows + rank)
+    n = scene.arm.nv
+    J = rng.normal(size=(rows, rank)) @ rng.normal(size=(rank, n)) * 10.0 ** rng.uniform(-3, 3)
+    N = classic_servo(scene)._nullspace(J)
+    assert N.shape == (n - rank, n)
+    np.testing.assert_allclose(N @ N.T, np.eye(n - rank), atol=1e-10)
+    if rows and rank < n:
+        assert np.max(np.abs(J @ N.T)) < 1e-9 * np.max(np.abs(J))
