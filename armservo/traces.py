@@ -236,7 +236,8 @@ class TraceEstimator:
             the camera where it is now (:func:`orbits_in_camera`). That is the compensation
             of the fitted model rather than of every sample, with the same depths: a few
             3x3 products instead of a fit. Used with the projective model, compensation and
-            ``depth_from_fit`` (the depths it needs); otherwise every frame is refitted.
+            ``depth_from_fit`` (the depths it needs), on frames that see a marker; otherwise
+            every frame is refitted.
         carry_radius: the fit is carried only while the camera stays this close to where it
             was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
             frame is refitted: a refit of a marginal window (short arcs compensated across
@@ -449,7 +450,9 @@ class TraceEstimator:
         carried, self._carried = self._carried, None  # kept only by a trusted refit
         xy: FloatArray | None
         if self._omega and (not fresh or self._since_local < self.local_every):
-            if carried is not None and self._near(carried[2], camera_pose, carried[3]):
+            # (a frame seeing nothing refits: the window's samples then age out, and with
+            # them the trust in the traces, as they must when the markers are gone for good)
+            if carried is not None and fresh and self._near(carried[2], camera_pose, carried[3]):
                 self._carried = carried
                 return self._carry(camera_pose)
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
