@@ -243,7 +243,8 @@ class TraceEstimator:
             frame is refitted: a refit of a marginal window (short arcs compensated across
             large motions) can say "too few" where the carried fit would keep the arm moving
             on it (phase/continuous sweep of 48 runs: 40 successes with 5 mm or 2 cm, 33
-            when always carrying, 38 when never carrying).
+            when always carrying, 38 when never carrying; with 2 cm the UR5 spinning about
+            x stalled 23 cm off, with 5 mm it converges).
     """
 
     def __init__(
@@ -269,7 +270,7 @@ class TraceEstimator:
         global_search_s: float = 2.0,
         depth_from_fit: bool = True,
         carry: bool = True,
-        carry_radius: float = 0.02,
+        carry_radius: float = 0.005,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")

@@ -66,6 +66,20 @@ def test_run_case_reports_every_stage() -> None:
     assert "step median" in table and "QP failed" in table
 
 
+def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
+    """Timing starts once the image error stayed under GOAL_PX for a second, after the 1.5 rev
+    of the approach regime; at the goal the camera barely moves and the fit is carried on
+    most ticks (refitted on the ω updates, one frame in six)."""
+    approach = run_case(BenchCase("panda", markers=4), ticks=30)
+    goal = run_case(BenchCase("panda", markers=4, regime="goal"), ticks=30)
+    assert approach.start_s == pytest.approx(1.5 * 2 * math.pi, abs=0.05)
+    assert approach.start_s + 1.0 < goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
+    assert 20 <= goal.carried <= 26
+    assert "| goal " in format_table([goal])
+    with pytest.raises(ValueError, match="unknown regime 'cruise'"):
+        BenchCase(regime="cruise")
+
+
 @pytest.mark.parametrize("solver", ["osqp", "daqp"])
 def test_pink_reference_reports_finite_positive_stats(solver: str) -> None:
     pytest.importorskip("pink")
@@ -129,9 +143,10 @@ def test_cli_bench_json_has_pink_and_ratios(tmp_path: Path, capsys: pytest.Captu
     pytest.importorskip("pink")
     out = tmp_path / "bench.json"
     assert cli.main(["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp",
-                     "--ticks", "5", "--json", str(out)]) == 0
+                     "--regimes", "approach", "--ticks", "5", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert [c["case"]["solver"] for c in data["cases"]] == ["osqp"]
+    assert data["cases"][0]["case"]["regime"] == "approach"
     [ref] = data["pink"]
     assert (ref["robot"], ref["solver"]) == ("panda", "osqp") and ref["stats_ms"]["step"][0] > 0
     [cmp] = data["vs_pink"]
@@ -149,7 +164,7 @@ def test_cli_bench_without_pink(tmp_path: Path, capsys: pytest.CaptureFixture[st
     _no_pink(monkeypatch)
     out = tmp_path / "bench.json"
     assert cli.main(["bench", "--robots", "ur5", "--markers", "4", "--solvers", "osqp",
-                     "--ticks", "5", "--json", str(out)]) == 0
+                     "--regimes", "approach", "--ticks", "5", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["cases"][0]["case"]["robot"] == "ur5" and "step" in data["cases"][0]["stats_ms"]
     assert data["pink"] == [] and data["vs_pink"] == []
@@ -195,7 +210,7 @@ def test_run_bench_report_is_json_ready(monkeypatch: pytest.MonkeyPatch) -> None
 
 
 @pytest.mark.parametrize("argv", [["--robots", "nope"], ["--solvers", "nosuch"], ["--markers", "2"],
-                                  ["--markers", "x"], ["--ticks", "0"]])
+                                  ["--markers", "x"], ["--ticks", "0"], ["--regimes", "cruise"]])
 def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     try:
         rc = cli.main(["bench", *argv])
