@@ -80,6 +80,7 @@ class BenchCase:
     window_revolutions: float = 1.0
     solver: str = "osqp"
     regime: str = "approach"
+    carry: bool = False
 
     def __post_init__(self) -> None:
         if self.regime not in REGIMES:
@@ -265,7 +266,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
     Args:
-        case: robot, marker count, trajectory window [rev], QP backend and regime: timing
+        case: robot, marker count, trajectory window [rev], QP backend, carried fits
+            (``TraceEstimator(carry=...)``) and regime: timing
             starts after 1.5 revolutions (``approach``), or once the image error stayed under
             :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later).
         ticks: timed ticks.
@@ -273,7 +275,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     """
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
                        seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
-    servo = sc.servo(law="phase", solver=case.solver, window_revolutions=case.window_revolutions)
+    servo = sc.servo(law="phase", solver=case.solver, window_revolutions=case.window_revolutions,
+                     carry=case.carry)
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
     fps = 1.0 / servo.dt
@@ -446,14 +449,14 @@ def _markdown(head: Sequence[str], rows: Sequence[Sequence[str]], right: int) ->
 def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
-    head = ["robot", "markers", "window [rev]", "solver", "regime", "step median", "p90", "p99",
-            "mean", *STAGES, "carried", "QP failed"]
+    head = ["robot", "markers", "window [rev]", "solver", "regime", "carry", "step median", "p90",
+            "p99", "mean", *STAGES, "carried", "QP failed"]
     rows = []
     for r in results:
         c = r.case
         m, p90, p99, mean = r.stats["step"]
         rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, c.regime,
-                     f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
+                     "yes" if c.carry else "no", f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
                      *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms] (phase law): median / p90 / p99 / mean of the full step; stage "
@@ -462,7 +465,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
             "converging) or goal (timed once the desired view is held); carried: ticks whose "
             "fit was carried, not refitted; QP failed: solves whose result the QP guard "
             "rejected (the arm then decelerates).\n"
-            + _markdown(head, rows, right=5))
+            + _markdown(head, rows, right=6))
 
 
 def format_pink_table(pink: Sequence[PinkResult]) -> str:

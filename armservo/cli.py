@@ -159,6 +159,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError("--markers must be >= 3 and --windows > 0")
     if args.ticks < 1:
         raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
+    unknown = [r for r in args.regimes if r not in REGIMES]
+    if unknown:
+        raise UsageError(f"unknown regime {unknown[0]!r}; known: {', '.join(REGIMES)}")
     if not solvers:
         raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
@@ -169,10 +172,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise UsageError(f"cannot write {args.json}: {exc}") from None
     for note in skipped:
         print(f"armservo bench: {note}", file=sys.stderr)
-    unknown = [r for r in args.regimes if r not in REGIMES]
-    if unknown:
-        raise UsageError(f"unknown regime {unknown[0]!r}; known: {', '.join(REGIMES)}")
-    cases = [BenchCase(r, m, w, s, g) for r in args.robots for m in args.markers
+    cases = [BenchCase(r, m, w, s, g, args.carry) for r in args.robots for m in args.markers
              for w in args.windows for s in solvers for g in args.regimes]
 
     def progress(res: BenchResult) -> None:
@@ -316,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--regimes", type=_csv(str), default=("approach", "goal"),
                    help="comma-separated timing regimes: approach (from 1.5 rev, the arm "
                         "converging), goal (once the desired view is held)")
+    p.add_argument("--carry", action="store_true",
+                   help="carry the last fit between ω updates (TraceEstimator(carry=True))")
     p.add_argument("--ticks", type=int, default=300,
                    help="timed ticks per case and per pink reference (after warm-up)")
     p.add_argument("--no-pink", action="store_true", help="do not run the pink reference")

@@ -237,7 +237,9 @@ class TraceEstimator:
             of the fitted model rather than of every sample, with the same depths: a few
             3x3 products instead of a fit. Used with the projective model, compensation and
             ``depth_from_fit`` (the depths it needs), on frames that see a marker; otherwise
-            every frame is refitted.
+            every frame is refitted. Off by default: its closed-loop figures match refitting
+            on the sweep, but individual runs change (see ``carry_radius``), and the tests'
+            closed-loop figures were established refitting every frame.
         carry_radius: the fit is carried only while the camera stays this close to where it
             was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
             frame is refitted: a refit of a marginal window (short arcs compensated across
@@ -269,7 +271,7 @@ class TraceEstimator:
         omega_markers: int = 8,
         global_search_s: float = 2.0,
         depth_from_fit: bool = True,
-        carry: bool = True,
+        carry: bool = False,
         carry_radius: float = 0.005,
     ) -> None:
         if model not in ("projective", "harmonic"):

@@ -71,11 +71,11 @@ def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
     of the approach regime; at the goal the camera barely moves and the fit is carried on
     most ticks (refitted on the ω updates, one frame in six)."""
     approach = run_case(BenchCase("panda", markers=4), ticks=30)
-    goal = run_case(BenchCase("panda", markers=4, regime="goal"), ticks=30)
+    goal = run_case(BenchCase("panda", markers=4, regime="goal", carry=True), ticks=30)
     assert approach.start_s == pytest.approx(1.5 * 2 * math.pi, abs=0.05)
     assert approach.start_s + 1.0 < goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
     assert 20 <= goal.carried <= 26
-    assert "| goal " in format_table([goal])
+    assert "| goal " in format_table([goal]) and approach.carried == 0  # default: refit
     with pytest.raises(ValueError, match="unknown regime 'cruise'"):
         BenchCase(regime="cruise")
 

@@ -258,7 +258,7 @@ def test_between_omega_updates_the_fit_is_carried_and_matches_a_refit() -> None:
     rate = 0.8
     t = np.arange(0, 16.0, 1 / FPS)
     pts = circle_points(t, rate)
-    carry, refit = TraceEstimator(3, FPS), TraceEstimator(3, FPS, carry=False)
+    carry, refit = TraceEstimator(3, FPS, carry=True), TraceEstimator(3, FPS)
     refitted, worst = [], 0.0
     for i, ti in enumerate(t):
         cam = pin.SE3(pin.exp3(np.array([0.0, 0.01 * ti, 0.0])),
@@ -287,7 +287,7 @@ def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() ->
     rate = 0.8
     t = np.arange(0, 9.0, 1 / FPS)
     pts = circle_points(t, rate)
-    est = TraceEstimator(3, FPS, carry_radius=0.005)
+    est = TraceEstimator(3, FPS, carry=True, carry_radius=0.005)
     still, moving = [], []
     for i, ti in enumerate(t):
         # 20 cm/s from 8 s on: 6.7 mm per frame, more than carry_radius
