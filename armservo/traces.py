@@ -244,7 +244,7 @@ class TraceEstimator:
             was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
             frame is refitted: a refit of a marginal window (short arcs compensated across
             large motions) can say "too few" where the carried fit would keep the arm moving
-            on it (phase/continuous sweep of 48 runs: 40 successes with 5 mm or 2 cm, 33
+            on it (phase/continuous sweep of 48 runs: 39 successes with 5 mm, 40 with 2 cm, 33
             when always carrying, 38 when never carrying; with 2 cm the UR5 spinning about
             x stalled 23 cm off, with 5 mm it converges).
     """
