@@ -2,10 +2,10 @@
 
 Runs the phase law in continuous mode on a spinning satellite mock-up, then times
 ``VisualServo.step`` over many ticks in one of two regimes (:data:`REGIMES`): ``approach``
-(from the moment the traces are trusted, the arm converging: every frame refits its traces
-while the camera moves) and ``goal`` (from the moment the desired view is held, the arm
-following the spin at the goal: the fit is mostly carried between ω updates, see
-``TraceEstimator(carry=...)``). Through timing wrappers installed
+(from the moment the traces are trusted, the arm converging) and ``goal`` (from the moment the
+desired view is held, the arm following the spin). With ``BenchCase.carry`` the traces carry
+their fit between ω updates (``TraceEstimator(carry=True)``), which they can do mostly at the
+goal, where the camera barely moves. Through timing wrappers installed
 only for the measurement, its stages: camera kinematics, ego-motion compensation, the ω search,
 the trajectory fits, the error law, and the QP (cost and solve). Reports median / p90 / p99 [ms].
 

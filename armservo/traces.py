@@ -15,7 +15,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -130,22 +130,28 @@ class TraceBuffer:
         return out
 
 
+def _reference_depths(params: FloatArray, ref_phase: float | None) -> FloatArray:
+    """Homogeneous depths (k,) ``w = H[2]·[cos τ, sin τ, 1]`` of projective trajectories (k, 3, 3)
+    at the reference phase τ [rad] (None: ``H[2, 2]``, the mean over the orbit)."""
+    h3 = params[:, 2, :]
+    if ref_phase is None:
+        return h3[:, 2]
+    return h3[:, 0] * math.cos(ref_phase) + h3[:, 1] * math.sin(ref_phase) + h3[:, 2]
+
+
 def world_orbits(fit: TrajectoryFit, camera_pose: pin.SE3, depth: float | FloatArray,
                  ref_phase: float | None) -> FloatArray:
     """The 3D orbits (k, 3, 3) [m] of a projective fit made in camera ``camera_pose``.
 
     A projective trajectory ``x̃(φ) ≃ H u(φ)``, ``u = [cos φ, sin φ, 1]ᵀ``, is the image of the
     circle ``X_c(φ) = s H u(φ)`` for some scale s: its homogeneous depth ``w = H[2]·u`` is the
-    marker's depth up to s. With the depth [m] (scalar or (k,)) equal to Ẑ at the reference phase (the phase
-    law's τ*; None: the orbit's mean depth, ``w = H[2, 2]``), ``s = Ẑ / w_ref``, and in the world
-    frame ``X_w(φ) = R X_c + p = M u(φ)`` with ``M = s R H + p e₃ᵀ`` (``u₃ = 1``).
+    marker's depth up to s. With the depth [m] (scalar or (k,)) equal to Ẑ at the reference
+    phase (the phase law's τ*; None: the orbit's mean depth), ``s = Ẑ / w_ref``
+    (:func:`_reference_depths`), and in the world frame ``X_w(φ) = R X_c + p = M u(φ)`` with
+    ``M = s R H + p e₃ᵀ`` (``u₃ = 1``).
     """
     H = np.asarray(fit.params)
-    h3 = H[:, 2, :]
-    if ref_phase is None:
-        w_ref = h3[:, 2]
-    else:
-        w_ref = h3[:, 0] * math.cos(ref_phase) + h3[:, 1] * math.sin(ref_phase) + h3[:, 2]
+    w_ref = _reference_depths(H, ref_phase)
     # (a marker with no depth at the reference phase is not valid: any finite scale will do)
     scale = depth / np.where(w_ref > 1e-9, w_ref, 1.0)
     M = (np.asarray(camera_pose.rotation) @ H) * scale[:, None, None]
@@ -201,6 +207,16 @@ class TraceEstimate:
     n_frames: int
     span_s: float
     refitted: bool = True
+
+
+class _Carried(NamedTuple):
+    """The last trusted fit, kept to be carried: its world orbits (:func:`world_orbits`), its
+    estimate (``refitted=False``), and the camera pose and depth estimate [m] it was made with."""
+
+    orbits: FloatArray
+    estimate: TraceEstimate
+    pose: pin.SE3
+    depth: float
 
 
 class TraceEstimator:
@@ -305,9 +321,7 @@ class TraceEstimator:
         self.carry = bool(carry) and self.compensate and self.depth_from_fit \
             and model == "projective"
         self.carry_radius = float(carry_radius)
-        # world orbits of the last trusted fit, its estimate (refitted=False), the camera pose
-        # and depth estimate it was made with
-        self._carried: tuple[FloatArray, TraceEstimate, pin.SE3, float] | None = None
+        self._carried: _Carried | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None
         self._still = False
@@ -362,11 +376,7 @@ class TraceEstimator:
         h3 = fit.params[:, 2, :]  # (k, 3)
         ph = fit.phase_at(t)
         w = h3[:, :1] * np.cos(ph) + h3[:, 1:2] * np.sin(ph) + h3[:, 2:3]  # (k, n)
-        if self._ref_phase is None:
-            w_ref = h3[:, 2]
-        else:
-            w_ref = h3[:, 0] * math.cos(self._ref_phase) + h3[:, 1] * math.sin(
-                self._ref_phase) + h3[:, 2]
+        w_ref = _reference_depths(fit.params, self._ref_phase)
         ok = fit.valid & (w_ref > 1e-9)
         ratio = np.where(ok[:, None], w / np.where(ok, w_ref, 1.0)[:, None], 1.0)
         # A bad fit must not send samples to absurd depths.
@@ -455,7 +465,7 @@ class TraceEstimator:
         if self._omega and (not fresh or self._since_local < self.local_every):
             # (a frame seeing nothing refits: the window's samples then age out, and with
             # them the trust in the traces, as they must when the markers are gone for good)
-            if carried is not None and fresh and self._near(carried[2], camera_pose, carried[3]):
+            if carried is not None and fresh and self._near(carried, camera_pose):
                 self._carried = carried
                 return self._carry(camera_pose)
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
@@ -529,24 +539,25 @@ class TraceEstimator:
         self._omega = omega
         self._fit_prev = fit
         if self.carry:
-            M = world_orbits(fit, camera_pose, depth, self._ref_phase)
-            self._carried = (M, TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span,
-                                              refitted=False), camera_pose.copy(), depth)
+            self._carried = _Carried(
+                world_orbits(fit, camera_pose, depth, self._ref_phase),
+                TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False),
+                camera_pose.copy(), depth)
         return TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span)
 
-    def _near(self, fit_pose: pin.SE3, camera_pose: pin.SE3, depth: float) -> bool:
-        """True if the camera is within ``carry_radius`` of ``fit_pose``."""
-        dp = np.asarray(camera_pose.translation) - np.asarray(fit_pose.translation)
+    def _near(self, carried: _Carried, camera_pose: pin.SE3) -> bool:
+        """True if the camera is within ``carry_radius`` of where the carried fit was made."""
+        dp = np.asarray(camera_pose.translation) - np.asarray(carried.pose.translation)
         # rotation angle from the trace of Rᵀ R' (cheaper than log3; precise enough here)
-        c = 0.5 * (float(np.vdot(fit_pose.rotation, camera_pose.rotation)) - 1.0)
+        c = 0.5 * (float(np.vdot(carried.pose.rotation, camera_pose.rotation)) - 1.0)
         angle = math.acos(min(max(c, -1.0), 1.0))
-        return math.sqrt(float(dp @ dp)) + depth * angle <= self.carry_radius
+        return math.sqrt(float(dp @ dp)) + carried.depth * angle <= self.carry_radius
 
     def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
         assert self._carried is not None
-        M, est, _, _ = self._carried
+        est = self._carried.estimate
         assert est.fit is not None
-        H = orbits_in_camera(M, camera_pose)
+        H = orbits_in_camera(self._carried.orbits, camera_pose)
         H.flags.writeable = False  # like every fit's arrays
         return replace(est, fit=replace(est.fit, params=H))

@@ -298,3 +298,21 @@ def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() ->
             (moving if ti > 8.0 else still).append(e.refitted)
     assert len(still) > 60 and sum(still) < len(still) / 4  # carried while still
     assert len(moving) == 29 and all(moving)
+
+
+def test_frames_that_see_nothing_are_refitted_not_carried() -> None:
+    """A carried fit would stay trusted forever once the markers are gone: blind frames refit,
+    so the window's samples age out (DESIGN §3)."""
+    rate = 0.8
+    t = np.arange(0, 10.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    est = TraceEstimator(3, FPS, carry=True)
+    cam = pin.SE3.Identity()
+    blind = []
+    for i, ti in enumerate(t):
+        xy = project(pts[i], cam) if ti < 9.0 else np.full((3, 2), np.nan)
+        est.push(ti, xy, cam)
+        e = est.estimate(cam, 0.5)
+        if ti >= 9.0:
+            blind.append(e.refitted)
+    assert len(blind) == 30 and all(blind)
