@@ -40,7 +40,7 @@ import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
 from armservo._io import json_safe
 from armservo.arm import CAMERA_FRAME, Arm
-from armservo.qp import QPResult, QPSolver, QPStatus, available_solvers
+from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import RigidTarget, satellite_mockup
 
@@ -95,7 +95,8 @@ class BenchResult:
     ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
     decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
     ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
-    simulated time [s] at which timing started."""
+    simulated time [s] at which timing started. :attr:`qp_backend` counts the solves that
+    needed the backend (the others had their unconstrained minimiser within the bounds)."""
 
     case: BenchCase
     ticks: int
@@ -105,12 +106,17 @@ class BenchResult:
     carried: int = 0
     start_s: float = 0.0
 
+    @property
+    def qp_backend(self) -> int:
+        """Timed solves that went to the QP backend (bounds active)."""
+        return sum(n for detail, n in self.qp_detail.items() if detail != INTERIOR)
+
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {"case": asdict(self.case), "ticks": self.ticks,
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
                 "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail),
-                "carried": self.carried, "start_s": self.start_s}
+                "qp_backend": self.qp_backend, "carried": self.carried, "start_s": self.start_s}
 
 
 @dataclass(frozen=True)
@@ -450,7 +456,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
     head = ["robot", "markers", "window [rev]", "solver", "regime", "carry", "step median", "p90",
-            "p99", "mean", *STAGES, "carried", "QP failed"]
+            "p99", "mean", *STAGES, "carried", "QP backend", "QP failed"]
     rows = []
     for r in results:
         c = r.case
@@ -458,13 +464,16 @@ def format_table(results: Sequence[BenchResult]) -> str:
         rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, c.regime,
                      "yes" if c.carry else "no", f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
                      *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
+                     f"{r.qp_backend}/{sum(r.qp_detail.values())}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms] (phase law): median / p90 / p99 / mean of the full step; stage "
             "columns are means per tick (the ω search and the refits run every few ticks when "
             "the fit is carried: amortised); regime: approach (timed from 1.5 rev, the arm "
             "converging) or goal (timed once the desired view is held); carried: ticks whose "
-            "fit was carried, not refitted; QP failed: solves whose result the QP guard "
-            "rejected (the arm then decelerates).\n"
+            "fit was carried, not refitted; QP backend: solves with active bounds, sent to "
+            "the backend (the others are the unconstrained minimiser, within the bounds); "
+            "QP failed: solves whose result the QP guard rejected (the arm then "
+            "decelerates).\n"
             + _markdown(head, rows, right=6))
 
 

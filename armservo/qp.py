@@ -1,7 +1,9 @@
 """Joint-velocity resolution as a box-constrained QP, one per camera frame (DESIGN §5).
 
 Problem: ``min_q̇ ½ q̇ᵀ H q̇ + gᵀ q̇  s.t.  lb <= q̇ <= ub``. The servo builds ``H, g`` from the task
-``J q̇ ≈ -λ e`` (see :func:`task_cost`). The default backend is OSQP in a persistent,
+``J q̇ ≈ -λ e`` (see :func:`task_cost`). When the unconstrained minimiser ``-H⁻¹g`` lies inside
+the box it is the exact solution (H is positive definite) and one Cholesky solve gives it; only
+a box with active bounds goes to the backend. The default backend is OSQP in a persistent,
 warm-started workspace (set up once, ``update`` each tick); any installed ``qpsolvers`` backend
 can be selected by name. A failed or non-finite solution never becomes the command.
 """
@@ -19,6 +21,7 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
+from armservo._linalg import spd_solve
 from armservo.limits import VelocityBounds
 
 FloatArray = NDArray[np.float64]
@@ -46,6 +49,10 @@ class QPResult:
     qdot: FloatArray
     status: QPStatus
     detail: str
+
+
+#: ``QPResult.detail`` of a solve whose unconstrained minimiser lay within the bounds.
+INTERIOR = "interior (unconstrained minimiser within the bounds)"
 
 
 def task_cost(
@@ -101,12 +108,17 @@ class QPSolver:
         eps: absolute and relative tolerance of OSQP; ProxQP gets an absolute tolerance of
             ``eps / 100`` (at qpsolvers' defaults its answers left the bounds by up to ~1e-5,
             more than the 1e-6 a solution may violate them by).
+        interior: first try the unconstrained minimiser ``-H⁻¹g`` (Cholesky) and return it
+            when it lies within the bounds: the exact optimum, for a fraction of the
+            backend's cost (with the servo at its goal the bounds are rarely active). False
+            sends every problem to the backend.
 
     Raises:
         ValueError: unknown or uninstalled solver (the message lists the available ones).
     """
 
-    def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-8) -> None:
+    def __init__(self, n: int, solver: str = "osqp", eps: float = 1e-8, *,
+                 interior: bool = True) -> None:
         if not isinstance(solver, str):
             raise TypeError(f"solver must be a string, got {type(solver).__name__}")
         available = available_solvers()
@@ -115,6 +127,7 @@ class QPSolver:
         self.n = int(n)
         self.solver = solver
         self.eps = float(eps)
+        self.interior = bool(interior)
         self._osqp: osqp.OSQP | None = None
         rows, cols = np.triu_indices(self.n)
         order = np.lexsort((rows, cols))  # CSC data order: by column, then row
@@ -146,6 +159,24 @@ class QPSolver:
             return None, status
         return np.asarray(res.x, dtype=float), status
 
+    def _solve_box(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
+                   ) -> tuple[FloatArray | None, str]:
+        """The box QP's solution (None if the backend found none) and a status text."""
+        if self.interior:
+            x = spd_solve(H, -g)
+            # (NaN fails both comparisons: such an x goes to the backend)
+            if x is not None and (x >= lb).all() and (x <= ub).all():
+                return x, INTERIOR
+        if self.solver == "osqp":
+            return self._solve_osqp(H, g, lb, ub)
+        # Scaled to max |H| = 1 (same minimiser): the backends' absolute tolerances then mean
+        # the same for a weak task as for a strong one (ProxQP left x 5e-6 off an active bound
+        # with H = 6e-6).
+        scale = 1.0 / max(float(np.max(np.abs(H))), 1e-300)
+        x = qpsolvers.solve_qp((0.5 * scale) * (H + H.T), scale * g, lb=lb, ub=ub,
+                               solver=self.solver, **self._options)
+        return x, "solved" if x is not None else "no solution"
+
     @staticmethod
     def _bounded_least_squares(H: FloatArray, g: FloatArray, bounds: VelocityBounds
                                ) -> FloatArray | None:
@@ -175,15 +206,12 @@ class QPSolver:
         if not (np.isfinite(H).all() and np.isfinite(g).all()):
             return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")
         try:
-            if self.solver == "osqp":
-                x, detail = self._solve_osqp(H, g, lb, ub)
-            else:
-                x = qpsolvers.solve_qp(0.5 * (H + H.T), g, lb=lb, ub=ub, solver=self.solver,
-                                       **self._options)
-                detail = "solved" if x is not None else "no solution"
+            x, detail = self._solve_box(H, g, lb, ub)
         except Exception as exc:  # a backend error must not crash the control loop
             self._osqp = None  # rebuild the workspace next tick
             return QPResult(bounds.rest_command(), QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
+        if detail is INTERIOR and x is not None:
+            return QPResult(x, QPStatus.SOLVED, detail)  # within the bounds already
         if x is None or x.shape != lb.shape or not np.isfinite(x).all():
             # An iterative backend may stall on an ill-conditioned H: solve the same box QP
             # exactly as a bounded least-squares problem before giving up.

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armservo._linalg import sym_eig
 from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
@@ -177,7 +178,8 @@ class VisualServo:
         # re-validating arrays this class has already checked
         self._cxy = np.array([camera.cx, camera.cy])
         self._fxy = np.array([camera.fx, camera.fy])
-        self._size = np.array([float(camera.width), float(camera.height)])
+        size = np.array([float(camera.width), float(camera.height)])
+        self._centre, self._reach = 0.5 * size, 2.0 * size
         self.reset()
 
     def reset(self) -> None:
@@ -202,9 +204,12 @@ class VisualServo:
         # Non-finite or absurd coordinates are treated as unseen markers, never as data.
         # (|p - centre| <= 2·size is False for NaN and inf too.)
         with np.errstate(invalid="ignore"):
-            good = np.all(np.abs(p - 0.5 * self._size) <= 2 * self._size, axis=1)
-        p[~good] = np.nan
-        return p, int(np.count_nonzero(good))
+            ok = np.abs(p - self._centre) <= self._reach
+        good = ok[:, 0] & ok[:, 1]
+        n = int(np.count_nonzero(good))
+        if n < self.k:
+            p[~good] = np.nan
+        return p, n
 
     def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, n_visible: int
               ) -> ServoOutput:
@@ -224,13 +229,13 @@ class VisualServo:
         if Jc is None and q is not None:
             Jc = self.arm.camera_jacobian(q)
         twist = Jc @ qdot if Jc is not None else np.zeros(6)
-        nan = np.full((self.k, 2), np.nan)
         if law is None:
             return ServoOutput(t, qdot, status, LawStatus.NOT_RUN, np.zeros(0), math.nan,
-                               n_visible, twist, nan, detail)
-        res = law.residual[np.all(np.isfinite(law.residual), axis=1)]
-        img_err = float(np.sqrt(np.mean(np.sum((res * self._fxy) ** 2, axis=1)))) if len(res) \
-            else math.nan
+                               n_visible, twist, np.full((self.k, 2), np.nan), detail)
+        r = law.residual * self._fxy
+        sq = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+        sq = sq[np.isfinite(sq)]  # markers with a known residual
+        img_err = math.sqrt(float(np.mean(sq))) if sq.size else math.nan
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
                            law.features * self._fxy + self._cxy, detail, law.info)
 
@@ -316,8 +321,8 @@ class VisualServo:
         # The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
         # ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e.
         # σ² > 1e-12 σ²_max, well above the eigenvalues' round-off (~1e-16 σ²_max).
-        lam, V = np.linalg.eigh(J.T @ J)
-        null = int(np.sum(lam <= 1e-12 * max(lam[-1], 1e-24))) if lam.size else 0
+        lam, V = sym_eig(J.T @ J)
+        null = int(np.count_nonzero(lam <= 1e-12 * max(float(lam[-1]), 1e-24))) if lam.size else 0
         return V[:, :null].T
 
     def bounds(self, q: ArrayLike) -> VelocityBounds:

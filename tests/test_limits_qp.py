@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 import armservo.qp
 from armservo import Arm, JointLimits, QPSolver, QPStatus, VelocityBounds
-from armservo.qp import task_cost
+from armservo.qp import INTERIOR, task_cost
 
 FloatArray = NDArray[np.float64]
 
@@ -341,14 +341,15 @@ def test_closed_loop_without_margin_stays_inside() -> None:
 # --------------------------------------------------------------------------------------------------
 # QPSolver
 # --------------------------------------------------------------------------------------------------
-_SOLVER_CACHE: dict[tuple[str, int], QPSolver] = {}
+_SOLVER_CACHE: dict[tuple[str, int, bool], QPSolver] = {}
 
 
-def persistent_solver(name: str, n: int) -> QPSolver:
-    """One solver per (backend, size), reused across examples: exercises the warm start."""
-    key = (name, n)
+def persistent_solver(name: str, n: int, interior: bool = True) -> QPSolver:
+    """One solver per (backend, size, interior shortcut), reused across examples: exercises
+    the warm start."""
+    key = (name, n, interior)
     if key not in _SOLVER_CACHE:
-        _SOLVER_CACHE[key] = QPSolver(n, name)
+        _SOLVER_CACHE[key] = QPSolver(n, name, interior=interior)
     return _SOLVER_CACHE[key]
 
 
@@ -391,12 +392,14 @@ def assert_optimal(prob: QPProblem, x: FloatArray) -> None:
     assert np.all(grad[off_ub] >= -tol), (moved, grad, x, prob.bounds)
 
 
+@pytest.mark.parametrize("interior", [True, False])
 @pytest.mark.parametrize("solver", SOLVERS)
 @settings(max_examples=60, deadline=None)
 @given(prob=qp_problems())
-def test_qp_command_respects_every_bound_and_is_finite(solver: str, prob: QPProblem) -> None:
+def test_qp_command_respects_every_bound_and_is_finite(solver: str, interior: bool,
+                                                       prob: QPProblem) -> None:
     n = len(prob.g)
-    res = persistent_solver(solver, n).solve(prob.H, prob.g, prob.bounds)
+    res = persistent_solver(solver, n, interior).solve(prob.H, prob.g, prob.bounds)
     assert res.qdot.shape == (n,)
     assert np.all(np.isfinite(res.qdot))
     assert np.all(prob.bounds.lb <= res.qdot) and np.all(res.qdot <= prob.bounds.ub)
@@ -407,12 +410,13 @@ def test_qp_command_respects_every_bound_and_is_finite(solver: str, prob: QPProb
         assert_optimal(prob, res.qdot)
 
 
+@pytest.mark.parametrize("interior", [True, False])
 @pytest.mark.parametrize("solver", SOLVERS)
 @settings(max_examples=60, deadline=None)
 @given(n=st.integers(1, 7), seed=st.integers(0, 2**32 - 1),
        scale=st.sampled_from([1e-3, 1.0, 1e3]))
-def test_qp_matches_unconstrained_solution_strictly_inside(solver: str, n: int, seed: int,
-                                                           scale: float) -> None:
+def test_qp_matches_unconstrained_solution_strictly_inside(solver: str, interior: bool, n: int,
+                                                           seed: int, scale: float) -> None:
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(n + 2, n))
     H = A.T @ A + 0.1 * np.eye(n)
@@ -420,10 +424,49 @@ def test_qp_matches_unconstrained_solution_strictly_inside(solver: str, n: int, 
     x_star = np.linalg.solve(H, -g)
     pad = rng.uniform(0.01, 1.0, size=(2, n)) * (1 + np.abs(x_star))
     bounds = VelocityBounds(x_star - pad[0], x_star + pad[1])
-    res = persistent_solver(solver, n).solve(H, g, bounds)
+    res = persistent_solver(solver, n, interior).solve(H, g, bounds)
     assert res.status is QPStatus.SOLVED, res.detail
+    assert (res.detail == INTERIOR) is interior
     np.testing.assert_allclose(res.qdot, x_star, rtol=1e-6,
                                atol=1e-6 * (1 + np.max(np.abs(x_star))))
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_interior_minimiser_skips_the_backend(solver: str, monkeypatch: pytest.MonkeyPatch
+                                              ) -> None:
+    """Bounds inactive: the exact unconstrained minimiser, the backend never called; one bound
+    active: the backend's answer, which differs from the (infeasible) minimiser."""
+    import osqp
+
+    monkeypatch.setattr(osqp.OSQP, "solve", _raise)
+    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", _raise)
+    H = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]])
+    g = np.array([1.0, -2.0, 0.5])
+    x_star = np.linalg.solve(H, -g)
+    s = QPSolver(3, solver)
+    res = s.solve(H, g, VelocityBounds(x_star - 0.1, x_star + 0.1))
+    assert res.status is QPStatus.SOLVED and res.detail == INTERIOR
+    np.testing.assert_allclose(res.qdot, x_star, rtol=1e-14)
+    # on the bound exactly is still the optimum
+    res = s.solve(H, g, VelocityBounds(x_star - 0.1, x_star + 1e-12))
+    assert res.detail == INTERIOR
+    monkeypatch.undo()
+    tight = VelocityBounds(x_star - np.array([0.1, 1.0, 0.1]), x_star + np.array([0.1, -0.5, 0.1]))
+    res = s.solve(H, g, tight)
+    assert res.status is QPStatus.SOLVED and res.detail != INTERIOR
+    assert res.qdot[1] == pytest.approx(tight.ub[1], abs=1e-7)  # the bound binds
+
+
+def test_interior_shortcut_leaves_non_convex_problems_to_the_backend() -> None:
+    """A singular or indefinite H has no unique unconstrained minimiser: never 'interior'."""
+    box = VelocityBounds(-np.ones(2), np.ones(2))
+    res = QPSolver(2).solve(np.diag([1.0, 0.0]), np.array([0.5, 0.0]), box)
+    assert res.detail != INTERIOR
+    assert res.status is QPStatus.SOLVED
+    np.testing.assert_allclose(res.qdot, [-0.5, 0.0], atol=1e-6)
+    res = QPSolver(2).solve(-np.eye(2), np.zeros(2), box)
+    assert res.detail != INTERIOR
+    assert np.all(np.isfinite(res.qdot)) and np.all(np.abs(res.qdot) <= 1.0)
 
 
 @pytest.mark.parametrize("solver", SOLVERS)

@@ -502,7 +502,7 @@ def test_injected_qp_failure_decelerates_to_rest(monkeypatch: pytest.MonkeyPatch
     dt = 1.0 / 30.0
     window = (5.0, 6.5)  # servoing, the arm moving fast
     clock = {"t": 0.0}
-    original = QPSolver._solve_osqp
+    original = QPSolver._solve_box
 
     def solve(self: QPSolver, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
               ) -> tuple[FloatArray | None, str]:
@@ -512,7 +512,7 @@ def test_injected_qp_failure_decelerates_to_rest(monkeypatch: pytest.MonkeyPatch
             return ub + 1.0, "injected"
         return original(self, H, g, lb, ub)
 
-    monkeypatch.setattr(QPSolver, "_solve_osqp", solve)
+    monkeypatch.setattr(QPSolver, "_solve_box", solve)
 
     def tick(i: int, out: ServoOutput, q: FloatArray) -> None:
         clock["t"] = (i + 1) * dt
@@ -535,7 +535,7 @@ def test_injected_qp_failure_decelerates_to_rest(monkeypatch: pytest.MonkeyPatch
 def test_non_finite_backend_solution_is_rescued_within_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
     """Characterised: a NaN from OSQP is not a failure; the exact BVLS fallback takes over."""
     sc = scene()
-    monkeypatch.setattr(QPSolver, "_solve_osqp",
+    monkeypatch.setattr(QPSolver, "_solve_box",
                         lambda self, H, g, lb, ub: (np.full_like(lb, np.nan), "injected nan"))
     log, m = _simulate(sc.q_start, 8.0)
     assert_safe(m)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from armservo.laws import LawStatus
-from armservo.metrics import Metrics
+from armservo.metrics import Metrics, pose_error_modulo_spin
 from armservo.scenario import Scenario, make_scenario
 from armservo.servo import ServoStatus
 from armservo.simulation import SimulationLog
@@ -77,9 +77,17 @@ def test_phase_stop_and_go_reaches_the_desired_pose_more_slowly(axis: str) -> No
 def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
     log, m = run("panda", axis, "classic")
     assert_safe(log, m)
-    # chasing the moving points: the camera keeps moving fast in the last revolution
+    # chasing the moving points: the camera keeps moving fast in the last revolution, far from
+    # the desired pose. (It passes near it now and then: the final error alone is a snapshot
+    # of a chase, 3-31 cm, that round-off changes.)
     assert m.max_camera_speed_window > 0.05
-    assert m.translation_error_mm > 50.0
+    assert math.isnan(m.convergence_time_s)
+    sc = scenario("panda", axis, RATE)
+    dtr, _, _ = pose_error_modulo_spin(log.camera_poses, sc.desired_pose, sc.target.center,
+                                       sc.target.axis)
+    last_rev = log.t >= log.t[-1] - REV
+    print(f"median pose error over the last revolution: {np.median(dtr[last_rev]) * 1e3:.0f} mm")
+    assert np.median(dtr[last_rev]) > 0.05
 
 
 def test_classic_converges_on_a_still_satellite() -> None:

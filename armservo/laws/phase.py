@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from armservo._linalg import sym_eig
 from armservo.fits import trajectory_point, trajectory_points
 from armservo.interaction import point_interaction
 from armservo.laws.base import LawInput, LawOutput, LawStatus
@@ -107,7 +108,7 @@ def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | n
         # would turn fit noise into large motions along the orbit. Make the symmetry exact:
         # L - σ₆u₆v₆ᵀ = L(I - v₆v₆ᵀ), v₆ the eigenvector of LᵀL of the smallest eigenvalue
         # (a 6x6 eigh: cheaper than the SVD of L).
-        v = np.linalg.eigh(L.T @ L)[1][:, 0]
+        v = sym_eig(L.T @ L)[1][:, 0]
         L = L - np.outer(L @ v, v)
     return tau, x_hat, e, L
 
