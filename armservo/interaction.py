@@ -29,15 +29,17 @@ def point_interaction(xy: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
     x, y = p[:, 0], p[:, 1]
     inv_z = 1.0 / np.broadcast_to(np.asarray(depth, dtype=np.float64), x.shape)
     k = p.shape[0]
-    L = np.zeros((k, 2, 6))
-    L[:, 0, 0] = -inv_z
-    L[:, 0, 2] = x * inv_z
-    L[:, 0, 3] = x * y
-    L[:, 0, 4] = -(1.0 + x * x)
-    L[:, 0, 5] = y
-    L[:, 1, 1] = -inv_z
-    L[:, 1, 2] = y * inv_z
-    L[:, 1, 3] = 1.0 + y * y
-    L[:, 1, 4] = -x * y
-    L[:, 1, 5] = -x
+    xy_ = x * y
+    L = np.empty((k, 2, 6))
+    Lx, Ly = L[:, 0], L[:, 1]
+    Lx[:, 0] = Ly[:, 1] = -inv_z
+    Lx[:, 1] = Ly[:, 0] = 0.0
+    Lx[:, 2] = x * inv_z
+    Ly[:, 2] = y * inv_z
+    Lx[:, 3] = xy_
+    Ly[:, 3] = 1.0 + y * y
+    Lx[:, 4] = -(1.0 + x * x)
+    Ly[:, 4] = -xy_
+    Lx[:, 5] = y
+    Ly[:, 5] = -x
     return L.reshape(2 * k, 6)

@@ -557,7 +557,12 @@ class TraceEstimator:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
         assert self._carried is not None
         est = self._carried.estimate
-        assert est.fit is not None
+        f = est.fit
+        assert f is not None
         H = orbits_in_camera(self._carried.orbits, camera_pose)
         H.flags.writeable = False  # like every fit's arrays
-        return replace(est, fit=replace(est.fit, params=H))
+        # (the constructors directly: dataclasses.replace costs as much as the carry itself)
+        fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
+                            f.status, f.valid)
+        return TraceEstimate(est.status, fit, est.omega, est.valid, est.n_frames, est.span_s,
+                             refitted=False)
