@@ -3,9 +3,10 @@
 Runs the phase law in continuous mode on a spinning satellite mock-up, then times
 ``VisualServo.step`` over many ticks in one of two regimes (:data:`REGIMES`): ``approach``
 (from the moment the traces are trusted, the arm converging) and ``goal`` (from the moment the
-desired view is held, the arm following the spin). With ``BenchCase.carry`` the traces carry
-their fit between ω updates (``TraceEstimator(carry=True)``), which they can do mostly at the
-goal, where the camera barely moves. Through timing wrappers installed
+desired view is held, the arm following the spin). As by default, the traces carry their fit
+between ω updates while it explains the images (``TraceEstimator(carry=True)``), which they
+can do mostly at the goal, where the camera barely moves; ``BenchCase.carry=False`` (``armservo
+bench --no-carry``) refits every frame. Through timing wrappers installed
 only for the measurement, its stages: camera kinematics, ego-motion compensation, the ω search,
 the trajectory fits, the error law, and the QP (cost and solve). Reports median / p90 / p99 [ms].
 
@@ -80,7 +81,7 @@ class BenchCase:
     window_revolutions: float = 1.0
     solver: str = "osqp"
     regime: str = "approach"
-    carry: bool = False
+    carry: bool = True
 
     def __post_init__(self) -> None:
         if self.regime not in REGIMES:

@@ -316,8 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--regimes", type=_csv(str), default=("approach", "goal"),
                    help="comma-separated timing regimes: approach (from 1.5 rev, the arm "
                         "converging), goal (once the desired view is held)")
-    p.add_argument("--carry", action="store_true",
-                   help="carry the last fit between ω updates (TraceEstimator(carry=True))")
+    p.add_argument("--carry", action=argparse.BooleanOptionalAction, default=True,
+                   help="carry the last fit between ω updates while it explains the images "
+                        "(the default, TraceEstimator(carry=True)); --no-carry refits every "
+                        "frame")
     p.add_argument("--ticks", type=int, default=300,
                    help="timed ticks per case and per pink reference (after warm-up)")
     p.add_argument("--no-pink", action="store_true", help="do not run the pink reference")

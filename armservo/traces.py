@@ -29,6 +29,7 @@ from armservo.fits import (
     fit_trajectories,
     static_fit,
     still_markers,
+    trajectory_point,
 )
 
 FloatArray = NDArray[np.float64]
@@ -101,6 +102,12 @@ class TraceBuffer:
     def raw(self, last: int | None = None) -> FloatArray:
         """Stored points (k, n, 2) as observed, oldest first."""
         return self._xy[:, self._slice(last)].copy()
+
+    def newest(self) -> tuple[float, FloatArray]:
+        """Time [s] and points (k, 2) of the newest frame, as observed (a view; NaN rows
+        unseen). Only for a non-empty buffer."""
+        i = self._head + self.capacity - 1
+        return float(self._t[i]), self._xy[:, i]
 
     def newest_seen(self) -> bool:
         """True if some marker was seen in the newest frame (False when empty)."""
@@ -253,16 +260,30 @@ class TraceEstimator:
             of the fitted model rather than of every sample, with the same depths: a few
             3x3 products instead of a fit. Used with the projective model, compensation and
             ``depth_from_fit`` (the depths it needs), on frames that see a marker; otherwise
-            every frame is refitted. Off by default: its closed-loop figures match refitting
-            on the sweep, but individual runs change (see ``carry_radius``), and the tests'
-            closed-loop figures were established refitting every frame.
+            every frame is refitted. The carried fit must also explain the frame
+            (``carry_innovation``). On by default; False refits every frame.
         carry_radius: the fit is carried only while the camera stays this close to where it
             was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
-            frame is refitted: a refit of a marginal window (short arcs compensated across
-            large motions) can say "too few" where the carried fit would keep the arm moving
-            on it (phase/continuous sweep of 48 runs: 39 successes with 5 mm, 40 with 2 cm, 33
-            when always carrying, 38 when never carrying; with 2 cm the UR5 spinning about
-            x stalled 23 cm off, with 5 mm it converges).
+            frame is refitted. With the innovation check (3 px), 2 cm carried a few more
+            approach frames (6-27 % instead of 1-20 % on the tumbling runs) but, single runs
+            being chaotic, converged later on the Panda about y (51 s instead of 25 s) and
+            oblique (37 s instead of 25 s) and lost a sweep run that refitting wins.
+        carry_innovation: the most the carried fit's prediction of the newest frame (at its
+            phase ``ω (t - t_ref)``) may differ from the markers seen, RMS [normalised;
+            0.005 is 3 px at f = 600 px], for the fit to be carried; farther, the frame is
+            refitted. A frame that sees a marker the carried fit does not trust is refitted
+            too. None: no check. Without it, fits were carried that no longer explained the
+            images by 10-90 px: in fast approaches (where the refits miss the newest frame by
+            as much) and with ω at a harmonic (at 2ω the carried phase drifts ~1.5 px per
+            frame), which slowed the Panda about x (27-61 s instead of 22 s), left the law
+            comparison's 15 s run at 13 mm and the edge-on satellite at 4.3 mm / 0.55°; with
+            it all three are back at their refit figures. At the goal the innovation is the
+            pixel noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous
+            sweep of 48 runs (``armservo sweep --samples 48 --laws phase --modes
+            continuous``): 40 successes with 3 px (2 gained, none lost against never carrying,
+            38), 41 without the check (4 gained, 1 lost); 8 px also gave 39-41 but left
+            ``on_ellipse`` about y moving. The differences are slow runs ending near the time
+            limit, which this sweep does not separate.
     """
 
     def __init__(
@@ -287,8 +308,9 @@ class TraceEstimator:
         omega_markers: int = 8,
         global_search_s: float = 2.0,
         depth_from_fit: bool = True,
-        carry: bool = False,
+        carry: bool = True,
         carry_radius: float = 0.005,
+        carry_innovation: float | None = 0.005,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
@@ -321,6 +343,11 @@ class TraceEstimator:
         self.carry = bool(carry) and self.compensate and self.depth_from_fit \
             and model == "projective"
         self.carry_radius = float(carry_radius)
+        self.carry_innovation = None if carry_innovation is None else float(carry_innovation)
+        if not (self.carry_radius >= 0 and (self.carry_innovation is None
+                                            or self.carry_innovation > 0)):
+            raise ValueError(f"carry_radius must be >= 0 and carry_innovation > 0 or None, got "
+                             f"{carry_radius!r} and {carry_innovation!r}")
         self._carried: _Carried | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None
@@ -467,7 +494,10 @@ class TraceEstimator:
             # them the trust in the traces, as they must when the markers are gone for good)
             if carried is not None and fresh and self._near(carried, camera_pose):
                 self._carried = carried
-                return self._carry(camera_pose)
+                est_c = self._carry(camera_pose)
+                if self._explains(est_c):
+                    return est_c
+                self._carried = None  # refit below; a trusted refit makes a new one
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
             # keep it and only refit the trajectories. The long window is only needed by the
             # ω search: here its times alone give n_frames and span.
@@ -552,6 +582,25 @@ class TraceEstimator:
         c = 0.5 * (float(np.vdot(carried.pose.rotation, camera_pose.rotation)) - 1.0)
         angle = math.acos(min(max(c, -1.0), 1.0))
         return math.sqrt(float(dp @ dp)) + carried.depth * angle <= self.carry_radius
+
+    def _explains(self, est: TraceEstimate) -> bool:
+        """True if the carried estimate explains the newest frame: it trusts every marker seen
+        now (a marker that came into view may be trusted by a refit), and its prediction at
+        the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
+        markers seen (see ``carry_innovation``)."""
+        fit = est.fit
+        assert fit is not None
+        t, xy = self.buffer.newest()
+        seen = xy[:, 0] == xy[:, 0]  # not NaN
+        if (seen > est.valid).any():  # seen and not trusted
+            return False
+        if self.carry_innovation is None:
+            return True
+        # (the caller carries only frames that see a marker, all of them trusted now)
+        n = int(np.count_nonzero(seen))
+        params, xy = (fit.params, xy) if n == self.k else (fit.params[seen], xy[seen])
+        d = trajectory_point(fit.model, params, fit.omega * (t - fit.t_ref))[0] - xy
+        return float(np.vdot(d, d)) <= n * self.carry_innovation ** 2  # RMS over the seen
 
     def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""

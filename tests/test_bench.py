@@ -31,6 +31,7 @@ from armservo.bench import (
     run_case,
     split_solvers,
 )
+from armservo.qp import INTERIOR
 
 
 def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -70,12 +71,15 @@ def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
     """Timing starts once the image error stayed under GOAL_PX for a second, after the 1.5 rev
     of the approach regime; at the goal the camera barely moves and the fit is carried on
     most ticks (refitted on the ω updates, one frame in six)."""
-    approach = run_case(BenchCase("panda", markers=4), ticks=30)
-    goal = run_case(BenchCase("panda", markers=4, regime="goal", carry=True), ticks=30)
+    approach = run_case(BenchCase("panda", markers=4, carry=False), ticks=30)
+    goal = run_case(BenchCase("panda", markers=4, regime="goal"), ticks=30)
     assert approach.start_s == pytest.approx(1.5 * 2 * math.pi, abs=0.05)
     assert approach.start_s + 1.0 < goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
     assert 20 <= goal.carried <= 26
-    assert "| goal " in format_table([goal]) and approach.carried == 0  # default: refit
+    assert "| goal " in format_table([goal]) and approach.carried == 0  # carry=False: refit
+    # holding the view, no bound is active: every QP is the unconstrained minimiser
+    assert goal.qp_detail == {INTERIOR: 30} and goal.qp_backend == 0
+    assert goal.as_dict()["qp_backend"] == 0 and "QP backend" in format_table([goal])
     with pytest.raises(ValueError, match="unknown regime 'cruise'"):
         BenchCase(regime="cruise")
 
@@ -181,6 +185,18 @@ def test_cli_bench_no_pink_flag(capsys: pytest.CaptureFixture[str]) -> None:
                      "--ticks", "3", "--no-pink"]) == 0
     captured = capsys.readouterr()
     assert "step median" in captured.out and "vs pink" not in captured.out and captured.err == ""
+
+
+@pytest.mark.usefixtures("fake_cases")
+def test_cli_bench_carries_fits_unless_told_not_to(capsys: pytest.CaptureFixture[str]) -> None:
+    """The bench times the servo as it runs by default (carried fits); --no-carry refits."""
+    base = ["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp",
+            "--regimes", "goal", "--ticks", "3", "--no-pink"]
+    for flag, shown in (([], "yes"), (["--carry"], "yes"), (["--no-carry"], "no")):
+        assert cli.main([*base, *flag]) == 0
+        row = next(line for line in capsys.readouterr().out.splitlines()
+                   if line.startswith("| panda "))
+        assert [c.strip() for c in row.split("|")][6] == shown
 
 
 @pytest.mark.usefixtures("fake_cases")

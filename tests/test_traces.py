@@ -258,7 +258,7 @@ def test_between_omega_updates_the_fit_is_carried_and_matches_a_refit() -> None:
     rate = 0.8
     t = np.arange(0, 16.0, 1 / FPS)
     pts = circle_points(t, rate)
-    carry, refit = TraceEstimator(3, FPS, carry=True), TraceEstimator(3, FPS)
+    carry, refit = TraceEstimator(3, FPS, carry=True), TraceEstimator(3, FPS, carry=False)
     refitted, worst = [], 0.0
     for i, ti in enumerate(t):
         cam = pin.SE3(pin.exp3(np.array([0.0, 0.01 * ti, 0.0])),
@@ -316,3 +316,57 @@ def test_frames_that_see_nothing_are_refitted_not_carried() -> None:
         if ti >= 9.0:
             blind.append(e.refitted)
     assert len(blind) == 30 and all(blind)
+
+
+def test_a_carried_fit_that_does_not_explain_the_newest_frame_is_refitted() -> None:
+    """Innovation check: between ω updates the carried fit predicts where each marker is now
+    (phase ω (t - t_ref)); a frame 10 px away from that prediction gets a refit, and so does a
+    frame seeing a marker the carried fit does not trust."""
+    rate = 0.8
+    t = np.arange(0, 10.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    cam = pin.SE3.Identity()
+    for gate, expect in ((0.005, True), (None, False)):
+        est = TraceEstimator(3, FPS, carry=True, carry_innovation=gate)
+        jumped, clean = [], []
+        prev_refit, prev_bad, turn = True, False, 0
+        for i, ti in enumerate(t):
+            xy = project(pts[i], cam)
+            # the frame after a refit (an ω update carries nothing), every other time
+            bad = False
+            if ti >= 8.0 and prev_refit and not prev_bad:
+                turn += 1
+                bad = turn % 2 == 0
+            if bad:
+                xy = xy + 10.0 / 600.0  # every marker 10 px off (a wrong detection)
+            est.push(ti, xy, cam)
+            e = est.estimate(cam, 0.5)
+            prev_refit, prev_bad = e.refitted, bad
+            if ti >= 8.0 and e.status is TraceStatus.OK:
+                (jumped if bad else clean).append(e.refitted)
+        assert len(jumped) >= 4 and all(r is expect for r in jumped)
+        assert sum(clean) < len(clean) / 2  # still carried when the frame agrees
+    # a marker seen for the first time is not in the carried fit: refit until it is trusted
+    t = np.arange(0, 13.0, 1 / FPS)
+    pts4 = np.concatenate([circle_points(t, rate), circle_points(t + 1.0, rate)[:, :1]], axis=1)
+    est = TraceEstimator(4, FPS, carry=True)
+    appeared = []
+    for i, ti in enumerate(t):
+        xy = project(pts4[i], cam)
+        if ti < 9.0:
+            xy[3] = np.nan
+        est.push(ti, xy, cam)
+        e = est.estimate(cam, 0.5)
+        if ti >= 9.0 and e.status is TraceStatus.OK:
+            appeared.append((e.refitted, bool(e.valid[3])))
+    untrusted = [r for r, v in appeared if not v]
+    trusted = [r for r, v in appeared if v]
+    assert len(untrusted) > 30 and all(untrusted)
+    assert len(trusted) > 30 and sum(trusted) < len(trusted) / 2
+
+
+@pytest.mark.parametrize("options", [{"carry_innovation": 0.0}, {"carry_innovation": -1e-3},
+                                     {"carry_radius": -0.01}])
+def test_bad_carry_options_are_rejected(options: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match="carry_radius must be >= 0 and carry_innovation > 0"):
+        TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
