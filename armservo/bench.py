@@ -272,6 +272,12 @@ def _stats(seconds: Sequence[float]) -> Stats:
 def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
+    The full step is timed in the closed loop as it runs, with nothing else installed. The
+    stages are timed on a replay: a second servo, built the same way, is fed the recorded
+    frames ``(t, q, pixels)`` with the timing wrappers installed (they cost tens of µs per
+    tick, which the step's own figure must not carry). The servo is deterministic, so the
+    replay takes every decision the run took; its commands are checked to be identical.
+
     Args:
         case: robot, marker count, trajectory window [rev], QP backend, carried fits
             (``TraceEstimator(carry=...)``) and regime: timing
@@ -279,33 +285,36 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
             :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later).
         ticks: timed ticks.
         rate: spin rate of the target [rad/s].
+
+    Raises:
+        RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
     """
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
                        seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
-    servo = sc.servo(law="phase", solver=case.solver, window_revolutions=case.window_revolutions,
-                     carry=case.carry)
+
+    def make_servo() -> Any:
+        return sc.servo(law="phase", solver=case.solver,
+                        window_revolutions=case.window_revolutions, carry=case.carry)
+
+    servo = make_servo()
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
     fps = 1.0 / servo.dt
     warmup = round(1.5 * 2 * math.pi / rate * fps)  # traces trusted after ~0.75 rev
     wait = warmup + (round(GOAL_WAIT_S * fps) if case.regime == "goal" else 0)
     steps: list[float] = []
-    per_stage: dict[str, list[float]] = defaultdict(list)
-    details: Counter[str] = Counter()
-    qp_results: list[QPResult] = []
-    start, held, carried, i = -1, 0, 0, 0
+    frames: list[tuple[float, Any, Any]] = []
+    commands: list[Any] = []
+    start, held, i = -1, 0, 0
     while start < 0 or i < start + ticks:
         t = i * servo.dt
         px = world.observe(t, q)
-        log: dict[str, float] = defaultdict(float)
+        frames.append((t, q, px))
         if start >= 0:
-            with _timed(log, qp_results):
-                t0 = time.perf_counter()
-                out = servo.step(t, q, px)
-                steps.append(time.perf_counter() - t0)
-            for s in STAGES:
-                per_stage[s].append(log[s])
-            carried += out.info.get("refitted") is False
+            t0 = time.perf_counter()
+            out = servo.step(t, q, px)
+            steps.append(time.perf_counter() - t0)
+            commands.append(out.qdot)
         else:
             out = servo.step(t, q, px)
             held = held + 1 if out.image_error_px < GOAL_PX else 0
@@ -314,7 +323,24 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
         q = sc.arm.integrate(q, out.qdot, servo.dt)
         i += 1
 
-    details.update(r.detail for r in qp_results)
+    replay = make_servo()
+    per_stage: dict[str, list[float]] = defaultdict(list)
+    qp_results: list[QPResult] = []
+    carried = 0
+    for j, (t, qj, px) in enumerate(frames):
+        if j < start:
+            replay.step(t, qj, px)
+            continue
+        log: dict[str, float] = defaultdict(float)
+        with _timed(log, qp_results):
+            out = replay.step(t, qj, px)
+        if not np.array_equal(out.qdot, commands[j - start]):
+            raise RuntimeError(f"bench replay diverged from the run at tick {j} (t = {t:.3f} s)")
+        for s in STAGES:
+            per_stage[s].append(log[s])
+        carried += out.info.get("refitted") is False
+
+    details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
     return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt)

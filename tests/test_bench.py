@@ -57,14 +57,37 @@ def test_run_case_reports_every_stage() -> None:
     assert res.ticks == 20 and set(res.stats) == {"step", *STAGES}
     for med, p90, p99, mean in res.stats.values():
         assert 0.0 <= med <= p90 <= p99 and mean >= 0.0
-    # the stages happen inside the step
-    assert sum(res.stats[s][3] for s in STAGES) <= res.stats["step"][3] * 1.05
+    # the stages happen inside the step (timed on the replay, with the wrappers' overhead and
+    # another pass's noise: a generous bound, which a stage counted twice would still break)
+    assert sum(res.stats[s][3] for s in STAGES) <= res.stats["step"][3] * 2.0
     assert res.stats["qp_solve"][3] > 0 and res.stats["trajectory_fit"][3] > 0
     # at most one QP per tick, each counted
     assert 0 < sum(res.qp_detail.values()) <= 20 and 0 <= res.qp_failed <= sum(res.qp_detail.values())
     table = format_table([res])
     assert "| panda | 5 " in table.replace("  ", " ").replace("  ", " ")
     assert "step median" in table and "QP failed" in table
+
+
+def test_stages_come_from_a_replay_that_must_match_the_run(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    """The step is timed unwrapped in the run, the stages on a replay of its frames; a replay
+    whose commands differ from the run's (here: a second servo with another gain) is an
+    error, never a silent mix of two runs."""
+    from armservo.scenario import Scenario
+
+    built: list[int] = []
+    original = Scenario.servo
+
+    def servo(self: Scenario, **kw: object) -> object:
+        built.append(1)
+        if len(built) == 2:
+            kw["gain"] = 2.0
+        return original(self, **kw)
+
+    monkeypatch.setattr(Scenario, "servo", servo)
+    with pytest.raises(RuntimeError, match="bench replay diverged from the run at tick"):
+        run_case(BenchCase("panda", markers=4), ticks=5)
+    assert len(built) == 2
 
 
 def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:

@@ -8,6 +8,7 @@ prints what it promises and writes its outputs, not how well the servo converges
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import re
@@ -260,8 +261,15 @@ def test_live_demo_renders_in_chromium_and_ctrl_c_leaves_cleanly(tmp_path: Path)
         try:
             rc = proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
+            kids = _children(proc.pid)
+            status = Path(f"/proc/{proc.pid}/status").read_text()
+            masks = [ln for ln in status.splitlines() if ln.startswith(("SigBlk", "SigIgn"))]
             proc.kill()
-            raise
+            for pid in kids:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)  # never leave a meshcat server behind
+            raise AssertionError(f"no exit 30 s after Ctrl-C ({', '.join(masks)})\n"
+                                 f"stdout: {out.text}\nstderr: {err.text}") from None
         out.thread.join(5)
         err.thread.join(5)
     keep(a)
