@@ -61,6 +61,10 @@ TARGETS: dict[str, float] = {"osqp": 0.5, "daqp": 1.0}
 #: Timing keys of a pink reference: ``update`` (forward kinematics and Jacobians), ``solve_ik``
 #: (QP build and solve) and ``step``, their sum, per tick.
 PINK_KEYS = ("step", "update", "solve_ik")
+#: How far [rad/s] a replayed command may be from the run's (:func:`run_case`). In one run of
+#: every case, a ProxQP replay differed from its run (not reproduced with that case alone):
+#: round-off in a backend must not fail the bench; another decision differs by far more.
+REPLAY_ATOL = 1e-6
 #: Camera period of the servo and of the pink reference [s] (``VisualServo``'s default).
 DT = 1.0 / 30.0
 INSTALL_HINT = 'pip install -e ".[bench]"'
@@ -276,7 +280,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     stages are timed on a replay: a second servo, built the same way, is fed the recorded
     frames ``(t, q, pixels)`` with the timing wrappers installed (they cost tens of µs per
     tick, which the step's own figure must not carry). The servo is deterministic, so the
-    replay takes every decision the run took; its commands are checked to be identical.
+    replay takes every decision the run took; its commands are checked to match the run's
+    (within :data:`REPLAY_ATOL`).
 
     Args:
         case: robot, marker count, trajectory window [rev], QP backend, carried fits
@@ -334,7 +339,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
         log: dict[str, float] = defaultdict(float)
         with _timed(log, qp_results):
             out = replay.step(t, qj, px)
-        if not np.array_equal(out.qdot, commands[j - start]):
+        if not np.allclose(out.qdot, commands[j - start], rtol=0.0, atol=REPLAY_ATOL):
             raise RuntimeError(f"bench replay diverged from the run at tick {j} (t = {t:.3f} s)")
         for s in STAGES:
             per_stage[s].append(log[s])

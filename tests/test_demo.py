@@ -238,9 +238,11 @@ def _children(pid: int) -> list[int]:
 
 def test_live_demo_renders_in_chromium_and_ctrl_c_leaves_cleanly(tmp_path: Path) -> None:
     need_chromium()
+    # A shell starts background jobs with SIGINT ignored, and Python then installs no Ctrl-C
+    # handler: the demo gets the terminal's default, as when a user runs it.
     proc = subprocess.Popen([PY, "-m", "armservo", "demo", "--realtime", "--duration", "120", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                            env=ENV)
+                            env=ENV, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     out, err = _Lines(proc.stdout), _Lines(proc.stderr)  # type: ignore[arg-type]
     browser = None
     try:
