@@ -3,9 +3,10 @@
 Problem: ``min_q̇ ½ q̇ᵀ H q̇ + gᵀ q̇  s.t.  lb <= q̇ <= ub``. The servo builds ``H, g`` from the task
 ``J q̇ ≈ -λ e`` (see :func:`task_cost`). When the unconstrained minimiser ``-H⁻¹g`` lies inside
 the box it is an exact solution (the optimality conditions hold with no bound active) and one
-Cholesky solve gives it; only a box with active bounds goes to the backend. The default backend is OSQP in a persistent,
-warm-started workspace (set up once, ``update`` each tick); any installed ``qpsolvers`` backend
-can be selected by name. A failed or non-finite solution never becomes the command.
+Cholesky solve gives it; only a box with active bounds goes to the backend. The default
+backend is OSQP in a persistent, warm-started workspace (set up once, ``update`` each tick); any
+installed ``qpsolvers`` backend can be selected by name. A failed or non-finite solution never
+becomes the command.
 """
 
 from __future__ import annotations

@@ -111,10 +111,7 @@ class TraceBuffer:
 
     def newest_seen(self) -> bool:
         """True if some marker was seen in the newest frame (False when empty)."""
-        if self._n == 0:
-            return False
-        xy = self._xy[:, self._head + self.capacity - 1]
-        return bool(np.isfinite(xy).all(axis=1).any())
+        return self._n > 0 and bool(np.isfinite(self.newest()[1]).all(axis=1).any())
 
     def compensated(self, camera_pose: pin.SE3, depth: float | FloatArray,
                     last: int | None = None) -> FloatArray:
