@@ -6,9 +6,10 @@ Runs the phase law in continuous mode on a spinning satellite mock-up, then time
 desired view is held, the arm following the spin). As by default, the traces carry their fit
 between ω updates while it explains the images (``TraceEstimator(carry=True)``), which they
 can do mostly at the goal, where the camera barely moves; ``BenchCase.carry=False`` (``armservo
-bench --no-carry``) refits every frame. Through timing wrappers installed
-only for the measurement, its stages: camera kinematics, ego-motion compensation, the ω search,
-the trajectory fits, the error law, and the QP (cost and solve). Reports median / p90 / p99 [ms].
+bench --no-carry``) refits every frame. The full step is timed as it runs; its stages (camera
+kinematics, ego-motion compensation, the ω search, the trajectory fits, the error law, and the
+QP cost and solve) on a replay of the same frames, through timing wrappers installed only for
+that (see :func:`run_case`). Reports median / p90 / p99 [ms].
 
 In the same run, :func:`pink_reference` times a plain differential-IK step of `pink
 <https://github.com/stephane-caron/pink>`_ (``pink.solve_ik`` with one frame task) on exactly
@@ -297,7 +298,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
                        seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
 
-    def make_servo() -> Any:
+    def make_servo() -> servo_mod.VisualServo:
         return sc.servo(law="phase", solver=case.solver,
                         window_revolutions=case.window_revolutions, carry=case.carry)
 

@@ -139,7 +139,6 @@ def _csv(kind: Callable[[str], Any]) -> Callable[[str], tuple[Any, ...]]:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from armservo.bench import (
         DEFAULT_SOLVERS,
-        REGIMES,
         BenchCase,
         BenchResult,
         PinkResult,
@@ -159,9 +158,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError("--markers must be >= 3 and --windows > 0")
     if args.ticks < 1:
         raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
-    unknown = [r for r in args.regimes if r not in REGIMES]
-    if unknown:
-        raise UsageError(f"unknown regime {unknown[0]!r}; known: {', '.join(REGIMES)}")
+    for regime in args.regimes:  # BenchCase's own check, before any skip note is printed
+        try:
+            BenchCase(regime=regime)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     if not solvers:
         raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
