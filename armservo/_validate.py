@@ -8,6 +8,8 @@ from numpy.typing import ArrayLike, NDArray
 
 def _as_float(value: ArrayLike, name: str, shape: str) -> NDArray[np.float64]:
     """``value`` as a float array; TypeError naming ``name`` for non-numeric or complex data."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value  # what asarray would return; the checks below cost more than the data
     try:
         complex_values = np.iscomplexobj(value)
         arr = None if complex_values else np.asarray(value, dtype=np.float64)
@@ -37,7 +39,7 @@ def as_points(
         raise ValueError(f"{name} must have shape {expected}, got {arr.shape}")
     if rows is not None and arr.shape[0] != rows:
         raise ValueError(f"{name} must have shape ({rows}, {dim}), got {arr.shape}")
-    if not allow_nan and not np.all(np.isfinite(arr)):
+    if not allow_nan and not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite (no NaN or inf)")
     return arr
 
@@ -47,7 +49,7 @@ def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) ->
     arr = _as_float(value, name, f"({size},)")
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
-    if finite and not np.all(np.isfinite(arr)):
+    if finite and not np.isfinite(arr).all():
         raise ValueError(f"{name} must be finite (no NaN or inf)")
     return arr
 

@@ -11,10 +11,13 @@ kinematics, ego-motion compensation, the ω search, the trajectory fits, the err
 QP cost and solve) on a replay of the same frames, through timing wrappers installed only for
 that (see :func:`run_case`). Reports median / p90 / p99 [ms].
 
-In the same run, :func:`pink_reference` times a plain differential-IK step of `pink
+Interleaved with the timed steps, in blocks of :data:`PINK_BLOCK` ticks,
+:class:`PinkReference` times a plain differential-IK step of `pink
 <https://github.com/stephane-caron/pink>`_ (``pink.solve_ik`` with one frame task) on exactly
 the same reduced Pinocchio model and QP backend, the reference our full step is held to
-(:data:`TARGETS`). pink is optional: ``pip install -e ".[bench]"``.
+(:data:`TARGETS`); both thus see the same machine load, which on a shared machine drifts by
+more than the targets' margins within a run. pink is optional:
+``pip install -e ".[bench]"``.
 
 Speed claims come from here, never from timed assertions in tests.
 """
@@ -69,6 +72,11 @@ REPLAY_ATOL = 1e-6
 #: Camera period of the servo and of the pink reference [s] (``VisualServo``'s default).
 DT = 1.0 / 30.0
 INSTALL_HINT = 'pip install -e ".[bench]"'
+#: The pink reference is timed in blocks of this many ticks between blocks of the servo's
+#: timed steps (:func:`run_case`): close enough in time to share the machine's load, and
+#: long enough that neither side's caches are the other's (one tick each in turn made both
+#: steps 1.7-1.8x slower than alone).
+PINK_BLOCK = 25
 
 Stats = tuple[float, float, float, float]
 
@@ -101,7 +109,8 @@ class BenchResult:
     ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
     decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
     ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
-    simulated time [s] at which timing started. :attr:`qp_backend` counts the solves that
+    simulated time [s] at which timing started, ``pink`` the pink reference timed tick by tick
+    between this case's steps (None without one). :attr:`qp_backend` counts the solves that
     needed the backend (the others had their unconstrained minimiser within the bounds)."""
 
     case: BenchCase
@@ -111,6 +120,7 @@ class BenchResult:
     qp_detail: dict[str, int] = field(default_factory=dict)
     carried: int = 0
     start_s: float = 0.0
+    pink: PinkResult | None = None
 
     @property
     def qp_backend(self) -> int:
@@ -122,7 +132,8 @@ class BenchResult:
         return {"case": asdict(self.case), "ticks": self.ticks,
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
                 "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail),
-                "qp_backend": self.qp_backend, "carried": self.carried, "start_s": self.start_s}
+                "qp_backend": self.qp_backend, "carried": self.carried, "start_s": self.start_s,
+                "pink": None if self.pink is None else self.pink.as_dict()}
 
 
 @dataclass(frozen=True)
@@ -274,10 +285,13 @@ def _stats(seconds: Sequence[float]) -> Stats:
             float(np.mean(a)))
 
 
-def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
+def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
+             pink: PinkReference | None = None) -> BenchResult:
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
-    The full step is timed in the closed loop as it runs, with nothing else installed. The
+    The full step is timed in the closed loop as it runs, with nothing else installed; with
+    ``pink``, as many ticks of that reference are timed, in blocks of :data:`PINK_BLOCK`
+    between blocks of steps (``BenchResult.pink``). The
     stages are timed on a replay: a second servo, built the same way, is fed the recorded
     frames ``(t, q, pixels)`` with the timing wrappers installed (they cost tens of µs per
     tick, which the step's own figure must not carry). The servo is deterministic, so the
@@ -291,6 +305,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
             :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later).
         ticks: timed ticks.
         rate: spin rate of the target [rad/s].
+        pink: the reference to interleave with the timed steps (warmed up by the caller).
 
     Raises:
         RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
@@ -312,6 +327,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     frames: list[tuple[float, Any, Any]] = []
     commands: list[Any] = []
     start, held, i = -1, 0, 0
+    pink_from = len(pink.updates) if pink is not None else 0
     while start < 0 or i < start + ticks:
         t = i * servo.dt
         px = world.observe(t, q)
@@ -321,6 +337,9 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
             out = servo.step(t, q, px)
             steps.append(time.perf_counter() - t0)
             commands.append(out.qdot)
+            if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
+                for _ in range(len(steps) - (len(pink.updates) - pink_from)):
+                    pink.tick()
         else:
             out = servo.step(t, q, px)
             held = held + 1 if out.image_error_px < GOAL_PX else 0
@@ -349,7 +368,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResul
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
-    return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt)
+    return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt,
+                       None if pink is None else pink.result(pink_from))
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -362,10 +382,107 @@ def _import_pink() -> Any:
     return pink
 
 
+class PinkReference:
+    """pink's differential IK on our model, one timed tick at a time: the reference for one QP
+    step (see :func:`pink_reference` for what a tick does).
+
+    :func:`run_case` times its ticks in blocks between blocks of the servo's timed steps, so
+    that both are timed under the same machine load: on a shared machine, timing them minutes
+    apart moved the ratio by more than the targets' margins.
+
+    Args:
+        robot: configured robot name.
+        solver: a backend installed in qpsolvers (``osqp``, ``daqp``, ``proxqp``...).
+        dt: tick period [s].
+        offset_m: target's distance from the home camera position [m].
+        offset_deg: target's rotation from the home camera orientation [deg].
+        orbit_rate: turning rate of the offset's direction [rad/s].
+
+    Raises:
+        PinkUnavailableError: pin-pink is not installed (the message says how to install it).
+        ValueError: a backend that qpsolvers does not have.
+    """
+
+    def __init__(self, robot: str = "panda", solver: str = "osqp", *, dt: float = DT,
+                 offset_m: float = 0.10, offset_deg: float = 5.0, orbit_rate: float = 1.0) -> None:
+        pink = _import_pink()
+        from pink.tasks import FrameTask
+
+        if solver not in qpsolvers.available_solvers:
+            raise ValueError(f"QP solver {solver!r} is not available in qpsolvers; "
+                             f"installed: {', '.join(sorted(qpsolvers.available_solvers))}")
+        self.robot, self.solver, self.dt = robot, solver, dt
+        self._pink = pink
+        arm = Arm.from_robot(robot)
+        self._model = arm.model
+        self._q = arm.q_home.copy()
+        self._configuration = pink.Configuration(self._model, arm.data, self._q)
+        self._task = FrameTask(CAMERA_FRAME, position_cost=1.0, orientation_cost=1.0)
+        self._home = pin.SE3(self._configuration.get_transform_frame_to_world(CAMERA_FRAME))
+        self._angle = math.radians(offset_deg)
+        self._offset_m, self._orbit_rate = offset_m, orbit_rate
+        self._i = 0
+        self.updates: list[float] = []
+        self.solves: list[float] = []
+        self.failed: list[bool] = []
+
+    def _target(self, t: float) -> pin.SE3:
+        c, s = math.cos(self._orbit_rate * t), math.sin(self._orbit_rate * t)
+        axis = np.array([c, s, 1.0]) / math.sqrt(2.0)
+        return self._home * pin.SE3(pin.exp3(self._angle * axis), self._offset_m * np.array([c, s, 0.0]))
+
+    def tick(self, record: bool = True) -> None:
+        """One tick: ``configuration.update(q)`` and ``pink.solve_ik`` timed (appended to
+        :attr:`updates` and :attr:`solves` [s] when ``record``), then ``q`` integrated and
+        held within the position limits."""
+        self._task.set_target(self._target(self._i * self.dt))
+        self._i += 1
+        with warnings.catch_warnings():
+            with contextlib.suppress(AttributeError):  # qpsolvers < 4.5 has no such category
+                warnings.filterwarnings("ignore", category=qpsolvers.warnings.SparseConversionWarning)
+            warnings.filterwarnings("ignore", message=r"Converted matrix .* to scipy\.sparse")
+            # osqp >= 1 on qpsolvers' call without raise_error: noise, not a measurement
+            warnings.filterwarnings("ignore", message="The default value of raise_error",
+                                    category=PendingDeprecationWarning)
+            t0 = time.perf_counter()
+            self._configuration.update(self._q)
+            t1 = time.perf_counter()
+            try:
+                v = self._pink.solve_ik(self._configuration, [self._task], self.dt,
+                                        solver=self.solver)
+                ok = bool(np.all(np.isfinite(v)))
+            except Exception:  # pink's NoSolutionFound (AssertionError before pink 3.2)
+                ok = False
+            t2 = time.perf_counter()
+        if record:
+            self.updates.append(t1 - t0)
+            self.solves.append(t2 - t1)
+            self.failed.append(not ok)
+        if ok:
+            q = pin.integrate(self._model, self._q, v * self.dt)
+            # OSQP's and ProxQP's tolerances (1e-3 by qpsolvers' defaults) let a joint end up
+            # 1e-9 beyond its limit; pink then raises NotWithinConfigurationLimits on every
+            # later tick, which the first version timed as 0.02 ms "steps". A real arm stops
+            # at its limit: so does this one.
+            self._q = np.clip(q, self._model.lowerPositionLimit, self._model.upperPositionLimit)
+
+    def result(self, since: int = 0) -> PinkResult:
+        """Statistics of the recorded ticks from index ``since`` on."""
+        updates, solves = self.updates[since:], self.solves[since:]
+        if not updates:
+            raise ValueError("no pink tick recorded")
+        self._configuration.update(self._q)
+        error = float(np.linalg.norm(self._task.compute_error(self._configuration)))
+        steps = [a + b for a, b in zip(updates, solves, strict=True)]
+        stats = {"step": _stats(steps), "update": _stats(updates), "solve_ik": _stats(solves)}
+        return PinkResult(self.robot, self.solver, len(updates), stats, sum(self.failed[since:]),
+                          error, str(getattr(self._pink, "__version__", "?")))
+
+
 def pink_reference(robot: str = "panda", solver: str = "osqp", ticks: int = 300, *,
                    warmup: int = 60, dt: float = DT, offset_m: float = 0.10,
                    offset_deg: float = 5.0, orbit_rate: float = 1.0) -> PinkResult:
-    """Time pink's differential IK on our model: the reference for one QP step.
+    """Time pink's differential IK on our model on its own: the reference for one QP step.
 
     A ``pink.Configuration`` on exactly the reduced model of ``Arm.from_robot(robot)`` (locked
     joints removed, our camera frame added), one ``FrameTask`` on that camera frame
@@ -386,81 +503,29 @@ def pink_reference(robot: str = "panda", solver: str = "osqp", ticks: int = 300,
     silenced. Our OSQP path keeps one workspace and updates it.
 
     Args:
-        robot: configured robot name.
-        solver: a backend installed in qpsolvers (``osqp``, ``daqp``, ``proxqp``...).
+        robot, solver, dt, offset_m, offset_deg, orbit_rate: see :class:`PinkReference`.
         ticks: timed ticks, after ``warmup`` untimed ones.
-        dt: tick period [s].
-        offset_m: target's distance from the home camera position [m].
-        offset_deg: target's rotation from the home camera orientation [deg].
-        orbit_rate: turning rate of the offset's direction [rad/s].
 
     Raises:
         PinkUnavailableError: pin-pink is not installed (the message says how to install it).
-        ValueError: a backend that qpsolvers does not have.
+        ValueError: a backend that qpsolvers does not have, or no tick to time.
     """
-    pink = _import_pink()
-    from pink.tasks import FrameTask
-
-    if solver not in qpsolvers.available_solvers:
-        raise ValueError(f"QP solver {solver!r} is not available in qpsolvers; "
-                         f"installed: {', '.join(sorted(qpsolvers.available_solvers))}")
     if ticks < 1 or warmup < 0:
         raise ValueError("ticks must be >= 1 and warmup >= 0")
-    arm = Arm.from_robot(robot)
-    model = arm.model
-    q = arm.q_home.copy()
-    configuration = pink.Configuration(model, arm.data, q)
-    task = FrameTask(CAMERA_FRAME, position_cost=1.0, orientation_cost=1.0)
-    home = pin.SE3(configuration.get_transform_frame_to_world(CAMERA_FRAME))
-    angle = math.radians(offset_deg)
-
-    def target(t: float) -> pin.SE3:
-        c, s = math.cos(orbit_rate * t), math.sin(orbit_rate * t)
-        axis = np.array([c, s, 1.0]) / math.sqrt(2.0)
-        return home * pin.SE3(pin.exp3(angle * axis), offset_m * np.array([c, s, 0.0]))
-
-    updates: list[float] = []
-    solves: list[float] = []
-    failures = 0
-    with warnings.catch_warnings():
-        with contextlib.suppress(AttributeError):  # qpsolvers < 4.5 has no such category
-            warnings.filterwarnings("ignore", category=qpsolvers.warnings.SparseConversionWarning)
-        warnings.filterwarnings("ignore", message=r"Converted matrix .* to scipy\.sparse")
-        # osqp >= 1 on qpsolvers' call without raise_error: noise, not a measurement
-        warnings.filterwarnings("ignore", message="The default value of raise_error",
-                                category=PendingDeprecationWarning)
-        for i in range(warmup + ticks):
-            task.set_target(target(i * dt))
-            t0 = time.perf_counter()
-            configuration.update(q)
-            t1 = time.perf_counter()
-            try:
-                v = pink.solve_ik(configuration, [task], dt, solver=solver)
-                ok = bool(np.all(np.isfinite(v)))
-            except Exception:  # pink's NoSolutionFound (AssertionError before pink 3.2)
-                ok = False
-            t2 = time.perf_counter()
-            if i >= warmup:
-                updates.append(t1 - t0)
-                solves.append(t2 - t1)
-                failures += not ok
-            if ok:
-                q = np.array(pin.integrate(model, q, v * dt))
-    configuration.update(q)
-    error = float(np.linalg.norm(task.compute_error(configuration)))
-    steps = [a + b for a, b in zip(updates, solves, strict=True)]
-    stats = {"step": _stats(steps), "update": _stats(updates), "solve_ik": _stats(solves)}
-    return PinkResult(robot, solver, ticks, stats, failures, error,
-                      str(getattr(pink, "__version__", "?")))
+    ref = PinkReference(robot, solver, dt=dt, offset_m=offset_m, offset_deg=offset_deg,
+                        orbit_rate=orbit_rate)
+    for i in range(warmup + ticks):
+        ref.tick(record=i >= warmup)
+    return ref.result()
 
 
 def compare_to_pink(results: Sequence[BenchResult], pink: Sequence[PinkResult]) -> list[Comparison]:
-    """Each case against the pink reference of its robot and backend (cases without one are
-    left out)."""
+    """Each case against the pink reference timed between its own steps (``BenchResult.pink``),
+    else the one of its robot and backend in ``pink`` (cases with neither are left out)."""
     ref = {(p.robot, p.solver): p for p in pink}
     out = []
     for r in results:
-        p = ref.get((r.case.robot, r.case.solver))
+        p = r.pink if r.pink is not None else ref.get((r.case.robot, r.case.solver))
         if p is None:
             continue
         ours, theirs = r.stats["step"][0], p.stats["step"][0]
@@ -521,7 +586,8 @@ def format_pink_table(pink: Sequence[PinkResult]) -> str:
                      f"{p.failures}/{p.ticks}"])
     version = pink[0].pink_version if pink else "?"
     return (f"pink {version} reference [ms]: configuration.update + pink.solve_ik, one FrameTask "
-            "on the camera frame, default limits (update and solve_ik columns are means).\n"
+            "on the camera frame, default limits (update and solve_ik columns are means; the "
+            "ticks interleaved with every case of the robot and backend, pooled).\n"
             + _markdown(head, rows, right=2))
 
 
@@ -536,7 +602,8 @@ def format_comparison(comparisons: Sequence[Comparison]) -> str:
         result = "-" if c.passed is None else ("PASS" if c.passed else "MISS")
         rows.append([k.robot, str(k.markers), f"{k.window_revolutions:g}", k.solver, k.regime,
                      f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}", target, result])
-    return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend)\n"
+    return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend; "
+            "pink timed in blocks between blocks of the case's steps)\n"
             + _markdown(head, rows, right=5))
 
 
@@ -551,39 +618,52 @@ def format_report(report: BenchReport) -> str:
 def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | None = None,
               progress: Callable[[BenchResult], None] | None = None, *, pink: bool = True,
               pink_progress: Callable[[PinkResult], None] | None = None,
-              skipped: Sequence[str] = ()) -> BenchReport:
-    """Run every case, then (``pink=True``) the pink reference of each robot and backend.
+              skipped: Sequence[str] = (), pink_warmup: int = 60) -> BenchReport:
+    """Run every case, with (``pink=True``) the pink reference of its robot and backend timed
+    tick by tick between its steps.
+
+    Each reference (one per robot and backend, warmed up by ``pink_warmup`` untimed ticks) is
+    shared by that robot's and backend's cases; each case is compared with the reference
+    ticks interleaved with its own, and the report's ``pink`` pools all of them.
 
     Args:
         cases: the cases; their backends must be installed (see :func:`split_solvers`).
-        ticks: timed ticks per case and per pink reference.
+        ticks: timed ticks per case (and so pink ticks per case).
         json_path: where to write :meth:`BenchReport.as_dict` as JSON, if given.
-        progress, pink_progress: called after each case / each reference.
-        pink: run the pink references; skipped with one message when pink is missing.
+        progress, pink_progress: called after each case / for each pooled reference.
+        pink: time the pink references; skipped with one message when pink is missing.
         skipped: messages about what was left out before (missing backends), kept in the report.
+        pink_warmup: untimed ticks of each reference before its first case.
 
     Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do.
     """
+    notes = list(skipped)
+    references: dict[tuple[str, str], PinkReference] = {}
+    if pink:
+        try:
+            _import_pink()
+        except PinkUnavailableError as exc:
+            notes.append(str(exc))
+            pink = False
     with single_threaded_blas():
         results = []
         for case in cases:
-            res = run_case(case, ticks)
+            ref = None
+            if pink:
+                key = (case.robot, case.solver)
+                if key not in references:
+                    references[key] = ref = PinkReference(*key)
+                    for _ in range(pink_warmup):
+                        ref.tick(record=False)
+                ref = references[key]
+            res = run_case(case, ticks, pink=ref)
             results.append(res)
             if progress is not None:
                 progress(res)
-        notes = list(skipped)
-        refs: list[PinkResult] = []
-        if pink:
-            try:
-                _import_pink()
-            except PinkUnavailableError as exc:
-                notes.append(str(exc))
-            else:
-                for robot, solver in dict.fromkeys((c.robot, c.solver) for c in cases):
-                    ref = pink_reference(robot, solver, ticks)
-                    refs.append(ref)
-                    if pink_progress is not None:
-                        pink_progress(ref)
+    refs = [r.result() for r in references.values() if r.updates]
+    if pink_progress is not None:
+        for p in refs:
+            pink_progress(p)
     report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes)
     if json_path is not None:
         json_path.write_text(json.dumps(json_safe(report.as_dict()), indent=2))

@@ -202,9 +202,8 @@ class VisualServo:
         """(k, 2) pixels [px] with unusable rows set to NaN, and the number of usable rows."""
         p = as_points(pixels, 2, "pixels", rows=self.k).copy()
         # Non-finite or absurd coordinates are treated as unseen markers, never as data.
-        # (|p - centre| <= 2·size is False for NaN and inf too.)
-        with np.errstate(invalid="ignore"):
-            ok = np.abs(p - self._centre) <= self._reach
+        # (|p - centre| <= 2·size is False for NaN and inf too, and warns for neither.)
+        ok = np.abs(p - self._centre) <= self._reach
         good = ok[:, 0] & ok[:, 1]
         n = int(np.count_nonzero(good))
         if n < self.k:
@@ -235,7 +234,7 @@ class VisualServo:
         r = law.residual * self._fxy
         sq = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
         sq = sq[np.isfinite(sq)]  # markers with a known residual
-        img_err = math.sqrt(float(np.mean(sq))) if sq.size else math.nan
+        img_err = math.sqrt(float(sq.sum()) / sq.size) if sq.size else math.nan  # RMS
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
                            law.features * self._fxy + self._cxy, detail, law.info)
 
@@ -260,7 +259,7 @@ class VisualServo:
             t = float(t)
         except (TypeError, ValueError):
             raise TypeError(f"t must be a number, got {t!r}") from None
-        if not np.all(np.isfinite(q_arr)):
+        if not np.isfinite(q_arr).all():
             return self._hold(t, self._q_prev, ServoStatus.BAD_JOINTS, n_visible)
         if not math.isfinite(t) or t <= self._t_prev:
             return self._hold(t, q_arr, ServoStatus.BAD_TIMESTAMP, n_visible)

@@ -40,7 +40,8 @@ def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "pink.tasks", None)
 
 
-def _fake_case(case: BenchCase, ticks: int = 300, rate: float = 1.0) -> BenchResult:
+def _fake_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
+               pink: bench_mod.PinkReference | None = None) -> BenchResult:
     """Stand-in for :func:`run_case` where only the reporting is under test (no servo run)."""
     s = (1.0, 1.5, 2.0, 1.1)
     return BenchResult(case, ticks, {"step": s} | {k: (0.1, 0.1, 0.1, 0.1) for k in STAGES}, 0,
@@ -124,6 +125,44 @@ def test_pink_reference_reports_finite_positive_stats(solver: str) -> None:
     d = ref.as_dict()
     assert set(d["stats_ms"]) == set(PINK_KEYS) and d["pink_version"] != "?"
     json.dumps(d)
+
+
+def test_pink_is_timed_between_the_steps_of_each_case() -> None:
+    """Each case is compared with the pink ticks timed between its own steps (the same machine
+    load); the report's reference pools every tick of that robot and backend."""
+    pytest.importorskip("pink")
+    cases = [BenchCase("panda", markers=4, regime="approach"),
+             BenchCase("panda", markers=5, regime="approach")]
+    report = run_bench(cases, ticks=12, pink_warmup=3)
+    [pooled] = report.pink
+    assert (pooled.robot, pooled.solver, pooled.ticks) == ("panda", "osqp", 24)
+    for res, cmp in zip(report.results, report.comparisons, strict=True):
+        assert res.pink is not None and res.pink.ticks == 12
+        assert cmp.pink_ms == res.pink.stats["step"][0] and cmp.case == res.case
+        assert res.as_dict()["pink"]["ticks"] == 12
+    # the interleaved reference wins over a pooled one of the same robot and backend
+    res = report.results[0]
+    assert res.pink is not None
+    [c] = compare_to_pink([res], [_fake_pink("osqp", 1e3)])
+    assert c.pink_ms == res.pink.stats["step"][0]
+    ref = bench_mod.PinkReference("panda", "osqp")
+    with pytest.raises(ValueError, match="no pink tick recorded"):
+        ref.result()
+    ref.tick(record=False)
+    assert ref.updates == [] and ref.failed == []
+
+
+def test_pink_reference_never_gets_stuck_beyond_a_limit() -> None:
+    """OSQP's loose tolerance once left a Panda joint 2e-9 past its limit after ~300 ticks;
+    pink then refused every later tick, timed as 0.02 ms steps. The reference stays within
+    the limits and every tick solves."""
+    pytest.importorskip("pink")
+    ref = bench_mod.PinkReference("panda", "osqp")
+    for _ in range(450):
+        ref.tick()
+    assert not any(ref.failed)
+    q, model = ref._q, ref._model
+    assert (q >= model.lowerPositionLimit).all() and (q <= model.upperPositionLimit).all()
 
 
 def test_pink_missing_is_a_clear_skip(monkeypatch: pytest.MonkeyPatch) -> None:

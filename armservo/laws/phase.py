@@ -140,9 +140,9 @@ class PhaseLaw(TrajectoryLaw):
         fit = est.fit
         assert fit is not None
         v = est.valid
-        s_star = inp.desired[v]
-
-        params = fit.params if v.all() else fit.params[v]
+        every = bool(v.all())  # the common case: no gathers
+        s_star = inp.desired if every else inp.desired[v]
+        params = fit.params if every else fit.params[v]
 
         def predict(tau: np.ndarray) -> np.ndarray:
             return trajectory_points(fit.model, params, tau, tangent=False)[0]
@@ -157,9 +157,11 @@ class PhaseLaw(TrajectoryLaw):
         tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid,
                                       point=point, start=start)
         self._tau = tau
-        k = inp.xy.shape[0]
-        features = np.full((k, 2), np.nan)
-        features[v] = x_hat
+        if every:
+            features = x_hat
+        else:
+            features = np.full((inp.xy.shape[0], 2), np.nan)
+            features[v] = x_hat
         info.update(tau=tau)
         # The desired view has the markers at depth Ẑ at phase τ*: the depth scale for the
         # next frame's ego-motion compensation.
