@@ -109,7 +109,7 @@ class BenchResult:
     ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
     decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
     ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
-    simulated time [s] at which timing started, ``pink`` the pink reference timed tick by tick
+    simulated time [s] at which timing started, ``pink`` the pink reference timed in blocks
     between this case's steps (None without one). :attr:`qp_backend` counts the solves that
     needed the backend (the others had their unconstrained minimiser within the bounds)."""
 
@@ -620,7 +620,7 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
               pink_progress: Callable[[PinkResult], None] | None = None,
               skipped: Sequence[str] = (), pink_warmup: int = 60) -> BenchReport:
     """Run every case, with (``pink=True``) the pink reference of its robot and backend timed
-    tick by tick between its steps.
+    in blocks between its steps (see :func:`run_case`).
 
     Each reference (one per robot and backend, warmed up by ``pink_warmup`` untimed ticks) is
     shared by that robot's and backend's cases; each case is compared with the reference
@@ -650,12 +650,11 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
         for case in cases:
             ref = None
             if pink:
-                key = (case.robot, case.solver)
-                if key not in references:
-                    references[key] = ref = PinkReference(*key)
+                ref = references.get((case.robot, case.solver))
+                if ref is None:
+                    ref = references[case.robot, case.solver] = PinkReference(case.robot, case.solver)
                     for _ in range(pink_warmup):
                         ref.tick(record=False)
-                ref = references[key]
             res = run_case(case, ticks, pink=ref)
             results.append(res)
             if progress is not None:

@@ -330,6 +330,22 @@ def test_complex_arrays_raise_type_error(arg: str) -> None:
     assert _names(info.value, arg)
 
 
+def test_absurd_pixels_are_unseen_markers_without_a_warning() -> None:
+    """NaN, ±inf and ±1e300 pixels are treated as unseen markers, silently: the check that
+    sorts them out compares without an errstate guard, which must not warn."""
+    sc = scene()
+    servo = sc.servo(law="phase")
+    bad = np.array([[np.nan, 1.0], [np.inf, 2.0], [-1e300, 3.0], [5.0, -np.inf]])
+    px = sc.world(noise_px=0.0, seed=0).observe(0.0, sc.q_start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for i in range(px.shape[0]):
+            frame = px.copy()
+            frame[: i + 1] = bad[: i + 1]
+            out = servo.step(i * servo.dt, sc.q_start, frame)
+            assert out.n_visible == px.shape[0] - (i + 1) and np.isfinite(out.qdot).all()
+
+
 def test_lenient_conversions_are_values_not_errors() -> None:
     """Characterised: anything numpy turns into floats is accepted; None becomes NaN (a value)."""
     sc = scene()
