@@ -234,8 +234,8 @@ def conic_ellipses(conics: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
 # --------------------------------------------------------------------------------------------------
 
 
-def _check_xy(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """(k, n, 2) float array with missing rows zeroed, and the (k, n) mask of valid rows.
+def _valid_rows(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """``xy`` as a (k, n, 2) float array (as given) and the (k, n) mask of its valid rows.
 
     A row is missing if a coordinate is non-finite or beyond ±1e6 (a point ~90° off the optical
     axis: no camera sees it; the bound keeps every square and moment far from overflow).
@@ -243,9 +243,23 @@ def _check_xy(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
     arr = np.asarray(xy, dtype=float)
     if arr.ndim != 3 or arr.shape[2] != 2:
         raise ValueError(f"xy must have shape (k, n, 2), got {arr.shape}")
-    with np.errstate(invalid="ignore"):
-        mask = (np.abs(arr) <= _MAX_COORD).all(axis=2)  # also False for NaN / inf
-    return np.where(mask[..., None], arr, 0.0), mask
+    ok = np.abs(arr) <= _MAX_COORD  # also False for NaN / inf (no warning for either)
+    # (the two columns combined elementwise: .all(axis=2) reduces pairs, 20x slower)
+    return arr, ok[..., 0] & ok[..., 1]
+
+
+def _zero_missing(arr: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
+    """A copy of (k, n, 2) ``arr`` with the rows outside ``mask`` (k, n) set to 0."""
+    out = np.array(arr, dtype=float, order="C")
+    out[~mask] = 0.0  # whole rows at once: a (k, n, 1) broadcast iterates in pairs
+    return out
+
+
+def _check_xy(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """(k, n, 2) float array with missing rows zeroed, and the (k, n) mask of valid rows
+    (see :func:`_valid_rows`)."""
+    arr, mask = _valid_rows(xy)
+    return _zero_missing(arr, mask), mask
 
 
 def _check_window(t: ArrayLike, xy: ArrayLike) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
@@ -253,12 +267,12 @@ def _check_window(t: ArrayLike, xy: ArrayLike) -> tuple[FloatArray, FloatArray, 
     tt = np.asarray(t, dtype=float)
     if tt.ndim != 1:
         raise ValueError(f"t must have shape (n,), got {tt.shape}")
-    arr, mask = _check_xy(xy)
+    arr, mask = _valid_rows(xy)
     if arr.shape[1] != tt.shape[0]:
         raise ValueError(f"xy has {arr.shape[1]} samples per marker but t has {tt.shape[0]}")
     t_ok = np.isfinite(tt)
     mask &= t_ok[None, :]
-    return np.where(t_ok, tt, 0.0), np.where(mask[..., None], arr, 0.0), mask
+    return np.where(t_ok, tt, 0.0), _zero_missing(arr, mask), mask
 
 
 def _masked_mean(xy: FloatArray, mask: NDArray[np.bool_]) -> tuple[FloatArray, NDArray[np.int64]]:

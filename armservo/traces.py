@@ -109,22 +109,30 @@ class TraceBuffer:
         i = self._head + self.capacity - 1
         return float(self._t[i]), self._xy[:, i]
 
+    def seen_counts(self, last: int | None = None) -> NDArray[np.int64]:
+        """Frames (k,) in which each marker was seen, over the newest ``last`` frames."""
+        x = self._xy[:, self._slice(last), 0]
+        return np.count_nonzero(x == x, axis=1)  # NaN != NaN: unseen rows
+
     def newest_seen(self) -> bool:
         """True if some marker was seen in the newest frame (False when empty)."""
         return self._n > 0 and bool(np.isfinite(self.newest()[1]).all(axis=1).any())
 
     def compensated(self, camera_pose: pin.SE3, depth: float | FloatArray,
-                    last: int | None = None) -> FloatArray:
+                    last: int | None = None, markers: NDArray[np.intp] | None = None
+                    ) -> FloatArray:
         """Stored points re-expressed in the camera frame ``camera_pose`` (k, n, 2).
 
         Each point is back-projected at its depth [m] (a scalar, or (k, n) per sample) from its
         own capture pose and projected into ``camera_pose``. Points that would land behind the
-        camera become NaN.
+        camera become NaN. ``markers``: only those rows (m,), in that order (``depth`` then
+        (m, n) when per sample).
         """
         s = self._slice(last)
         Z = np.asarray(depth, dtype=float)
+        ray = self._ray[:, s] if markers is None else self._ray[markers, s]
         # X_w = Z R_j [x, y, 1]ᵀ + p_j; as rows X_c = (X_w - p_now) R_now.
-        Xw = self._ray[:, s] * (Z[:, :, None] if Z.ndim == 2 else Z)
+        Xw = ray * (Z[:, :, None] if Z.ndim == 2 else Z)
         Xw += self._p[s] - np.asarray(camera_pose.translation)
         X = (Xw.reshape(-1, 3) @ np.asarray(camera_pose.rotation)).reshape(Xw.shape)  # one GEMM
         z = X[..., 2]
@@ -406,12 +414,18 @@ class TraceEstimator:
         # A bad fit must not send samples to absurd depths.
         return depth * np.clip(ratio, 0.25, 4.0)
 
-    def _window(self, camera_pose: pin.SE3, depth: float, last: int | None
-                ) -> tuple[FloatArray, FloatArray]:
+    def _window(self, camera_pose: pin.SE3, depth: float, last: int | None,
+                markers: NDArray[np.intp] | None = None) -> tuple[FloatArray, FloatArray]:
+        """Times (n,) and samples (k, n, 2) of the newest ``last`` frames, compensated into
+        ``camera_pose`` when compensating; ``markers``: only those rows."""
         t = self.buffer.times(last)
         if not self.compensate:
-            return t, self.buffer.raw(last)
-        return t, self.buffer.compensated(camera_pose, self._depths(t, depth), last)
+            xy = self.buffer.raw(last)
+            return t, xy if markers is None else xy[markers]
+        Z = self._depths(t, depth)
+        if markers is not None and not isinstance(Z, float):
+            Z = Z[markers]
+        return t, self.buffer.compensated(camera_pose, Z, last, markers)
 
     def _frames_for(self, omega: float, revolutions: float) -> int:
         """Frames covering ``revolutions`` at rate ``omega`` [rad/s], at least ``min_window_s``."""
@@ -461,13 +475,13 @@ class TraceEstimator:
         return float(np.max(self.buffer.distances(camera_pose.translation, last))) \
             <= self.still_radius
 
-    def _omega_subset(self, xy: FloatArray) -> FloatArray:
-        """The ``omega_markers`` markers (m, n, 2) of a window with the most samples."""
+    def _omega_subset(self, last: int | None) -> NDArray[np.intp] | None:
+        """The ``omega_markers`` markers (sorted indices) seen in the most of the newest
+        ``last`` frames; None when there are no more markers than that (all of them)."""
         if self.k <= self.omega_markers:
-            return xy
-        seen = np.count_nonzero(np.all(np.isfinite(xy), axis=2), axis=1)
-        keep = np.sort(np.argsort(-seen, kind="stable")[:self.omega_markers])
-        return xy[keep]
+            return None
+        seen = self.buffer.seen_counts(last)
+        return np.sort(np.argsort(-seen, kind="stable")[:self.omega_markers])
 
     def _estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         n = len(self.buffer)
@@ -501,7 +515,11 @@ class TraceEstimator:
             t, xy = self.buffer.times(last), None
             est = OmegaEstimate(self._omega, 0.0, FitStatus.OK, 0)
         else:
-            t, xy = self._window(camera_pose, depth, last)
+            # Only the ω search's markers are compensated over its long window: with many
+            # markers, compensating them all cost as much as the search.
+            subset = self._omega_subset(last)
+            t, xy_omega = self._window(camera_pose, depth, last, subset)
+            xy = xy_omega if subset is None else None  # all markers: below, when needed
             self._since_local = 0
             # Track ω locally every frame; search the whole band now and then (and at once
             # when the local minimum leaves its bracket), which catches a wrong warm start.
@@ -512,7 +530,7 @@ class TraceEstimator:
             # Whiteness tells a still target under pixel noise only in samples from a camera
             # that stood still (compensation with a wrong depth scatters them too).
             at_rest = self._camera_stayed(camera_pose, len(t))
-            est = estimate_omega(t, self._omega_subset(xy), self.omega_min, self.omega_max,
+            est = estimate_omega(t, xy_omega, self.omega_min, self.omega_max,
                                  self._omega if self._omega is not None else self._omega_hint,
                                  model=self.model, still_tol=self.still_tol,
                                  min_coverage=self.min_coverage, local_only=local,
@@ -521,7 +539,8 @@ class TraceEstimator:
                 self._since_global = 0
         span = float(t[-1] - t[0])
         if est.status is FitStatus.STILL:
-            assert xy is not None  # only the ω search reports STILL
+            if xy is None:  # only the ω search reports STILL: its window, every marker
+                t, xy = self._window(camera_pose, depth, last)
             # Still means: seen, well, for a while. Count the frames in which enough markers
             # were seen; a target that was seen spinning must be watched for half a turn, since
             # near a face's visibility edge a marker barely moves in the image.
@@ -538,7 +557,8 @@ class TraceEstimator:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
         omega = est.omega
         if self._omega is None:
-            assert xy is not None  # no ω yet: the search ran on this window
+            if xy is None:  # no ω yet: the search ran on this window; every marker
+                t, xy = self._window(camera_pose, depth, last)
             # An arc of a circle fits many rates: trust ω only once the window spans enough of
             # a revolution at that rate, or at the earlier trusted rate if slower (a short
             # window can favour a wrong, faster rate that would pass the test by itself).

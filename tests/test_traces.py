@@ -67,6 +67,30 @@ def test_compensation_is_exact_with_the_true_depth() -> None:
                                atol=1e-12)
 
 
+def test_compensating_some_markers_gives_their_rows_of_the_whole_window() -> None:
+    """``compensated(..., markers=idx)`` is exactly ``compensated(...)[idx]`` (scalar and
+    per-sample depths), and ``seen_counts`` counts the frames each marker was seen in."""
+    rng = np.random.default_rng(4)
+    buf = TraceBuffer(10, 50)
+    seen = np.zeros(10, dtype=int)
+    for i in range(60):  # wraps around the ring
+        xy = rng.normal(scale=0.1, size=(10, 2))
+        hidden = rng.random(10) < 0.3
+        xy[hidden] = np.nan
+        if i >= 10:  # the 50 frames kept
+            seen += ~hidden
+        buf.push(i / 30, xy, pin.SE3(pin.exp3(rng.normal(scale=0.1, size=3)), rng.normal(scale=0.05, size=3)))
+    np.testing.assert_array_equal(buf.seen_counts(), seen)
+    newest = buf.raw(10)[..., 0]
+    np.testing.assert_array_equal(buf.seen_counts(10), np.count_nonzero(~np.isnan(newest), axis=1))
+    pose = pin.SE3(pin.exp3(np.array([0.05, -0.02, 0.1])), np.array([0.01, 0.02, -0.03]))
+    idx = np.array([1, 4, 5, 9])
+    for depth in (0.4, 0.4 + 0.05 * rng.random((10, 30))):
+        whole = buf.compensated(pose, depth, 30)
+        part = buf.compensated(pose, depth if np.ndim(depth) == 0 else depth[idx], 30, idx)
+        np.testing.assert_array_equal(part, whole[idx])
+
+
 def test_compensation_error_vanishes_when_the_camera_stands_still() -> None:
     P = np.array([[0.05, -0.02, 0.5], [-0.04, 0.03, 0.7]])
     pose = pin.SE3(np.eye(3), np.array([0.01, 0.0, 0.0]))
@@ -196,6 +220,18 @@ def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.Monkey
         return real(t_, xy, *a, **k)
 
     monkeypatch.setattr(traces_mod, "estimate_omega", spy)
+    compensated: list[int] = []  # markers per compensation over the ω search's window, ω known
+    real_comp = TraceBuffer.compensated
+
+    def spy_comp(self: TraceBuffer, pose: pin.SE3, depth: object, last: int | None = None,
+                 markers: np.ndarray | None = None) -> np.ndarray:
+        out = real_comp(self, pose, depth, last, markers)  # type: ignore[arg-type]
+        if est._omega is not None and \
+                out.shape[1] > 1.2 * est._frames_for(est._omega, est.window_revolutions):
+            compensated.append(out.shape[0])  # more frames than a fit takes: the ω search's
+        return out
+
+    monkeypatch.setattr(TraceBuffer, "compensated", spy_comp)
     rng = np.random.default_rng(3)
     for i, ti in enumerate(t):
         xy = project(pts[i], cam)
@@ -205,6 +241,9 @@ def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.Monkey
         est.push(ti, both, cam)
         out = est.estimate(cam, 0.5)
     assert rows and set(rows) == {3}
+    # only those markers are compensated over the search's window (the fits compensate all 6
+    # over their shorter one)
+    assert compensated and set(compensated) == {3}
     assert out.status is TraceStatus.OK and abs(out.omega - rate) < 0.01 * rate
     with pytest.raises(ValueError, match="omega_markers"):
         TraceEstimator(3, FPS, omega_markers=0)
