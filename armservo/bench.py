@@ -398,6 +398,12 @@ class PinkReference:
         offset_deg: target's rotation from the home camera orientation [deg].
         orbit_rate: turning rate of the offset's direction [rad/s].
 
+    Attributes:
+        updates, solves: durations [s] of ``configuration.update`` and ``pink.solve_ik`` of
+            each recorded tick.
+        failed: whether ``solve_ik`` failed (raised or gave a non-finite velocity), per
+            recorded tick.
+
     Raises:
         PinkUnavailableError: pin-pink is not installed (the message says how to install it).
         ValueError: a backend that qpsolvers does not have.
@@ -425,6 +431,11 @@ class PinkReference:
         self.updates: list[float] = []
         self.solves: list[float] = []
         self.failed: list[bool] = []
+
+    @property
+    def q(self) -> np.ndarray:
+        """The reference arm's joint positions now [rad] (a copy)."""
+        return self._q.copy()
 
     def _target(self, t: float) -> pin.SE3:
         c, s = math.cos(self._orbit_rate * t), math.sin(self._orbit_rate * t)

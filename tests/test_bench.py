@@ -161,8 +161,8 @@ def test_pink_reference_never_gets_stuck_beyond_a_limit() -> None:
     for _ in range(450):
         ref.tick()
     assert not any(ref.failed)
-    q, model = ref._q, ref._model
-    assert (q >= model.lowerPositionLimit).all() and (q <= model.upperPositionLimit).all()
+    arm = bench_mod.Arm.from_robot("panda")
+    assert (ref.q >= arm.q_min).all() and (ref.q <= arm.q_max).all()
 
 
 def test_pink_missing_is_a_clear_skip(monkeypatch: pytest.MonkeyPatch) -> None:

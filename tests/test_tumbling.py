@@ -156,3 +156,20 @@ def test_markers_hidden_for_two_seconds() -> None:
     assert all(o.n_visible == 0 for o, h in zip(log.outputs, hidden, strict=True) if h)
     assert np.all(np.isfinite(log.qdot))
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
+
+
+def test_phase_continuous_with_more_markers_than_the_omega_search_uses() -> None:
+    """16 markers on the satellite's face (the benchmark's grid), spinning at 1 rad/s: ω is
+    searched on the 8 seen most (only those compensated over its long window), the fits and the
+    law use all 16, and the arm reaches the desired pose as with 4 markers."""
+    from armservo.bench import grid_target
+
+    sc = make_scenario("ur5", target=grid_target(16), rate=1.0, standoff=0.4, seed=1,
+                       offset_m=(0.15, 0.25), offset_deg=(20, 45))
+    servo = sc.servo(law="phase")
+    assert servo.k == 16 and servo.law.traces is not None and servo.law.traces.omega_markers == 8
+    log, m = sc.run(40.0, noise_px=0.5, seed=0, law="phase")
+    print(f"\nur5 grid16 phase continuous: {m.summary()}")
+    assert_safe(log, m)
+    assert m.translation_error_mm <= 2.0 and m.rotation_error_deg <= 0.3
+    assert m.convergence_time_s <= 30.0 and m.max_qdot_window < 0.02
