@@ -12,7 +12,7 @@ import pytest
 import qpsolvers
 
 import armservo.bench as bench_mod
-from armservo import cli
+from armservo import Arm, cli
 from armservo.bench import (
     PINK_KEYS,
     STAGES,
@@ -161,7 +161,7 @@ def test_pink_reference_never_gets_stuck_beyond_a_limit() -> None:
     for _ in range(450):
         ref.tick()
     assert not any(ref.failed)
-    arm = bench_mod.Arm.from_robot("panda")
+    arm = Arm.from_robot("panda")
     assert (ref.q >= arm.q_min).all() and (ref.q <= arm.q_max).all()
 
 
