@@ -472,7 +472,7 @@ class PinkReference:
         if ok:
             q = pin.integrate(self._model, self._q, v * self.dt)
             # OSQP's and ProxQP's tolerances (1e-3 by qpsolvers' defaults) let a joint end up
-            # 1e-9 beyond its limit; pink then raises NotWithinConfigurationLimits on every
+            # 2e-9 beyond its limit; pink then raises NotWithinConfigurationLimits on every
             # later tick, which the first version timed as 0.02 ms "steps". A real arm stops
             # at its limit: so does this one.
             self._q = np.clip(q, self._model.lowerPositionLimit, self._model.upperPositionLimit)
