@@ -1,22 +1,25 @@
 """Per-tick latency of the servo step, by stage, against a pink reference (``armservo bench``).
 
-Runs the phase law in continuous mode on a spinning satellite mock-up, then times
-``VisualServo.step`` over many ticks in one of two regimes (:data:`REGIMES`): ``approach``
-(from the moment the traces are trusted, the arm converging) and ``goal`` (from the moment the
-desired view is held, the arm following the spin). As by default, the traces carry their fit
-between ω updates while it explains the images (``TraceEstimator(carry=True)``), which they
-can do mostly at the goal, where the camera barely moves; ``BenchCase.carry=False`` (``armservo
-bench --no-carry``) refits every frame. The full step is timed as it runs; its stages (camera
-kinematics, ego-motion compensation, the ω search, the trajectory fits, the error law, and the
-QP cost and solve) on a replay of the same frames, through timing wrappers installed only for
-that (see :func:`run_case`). Reports median / p90 / p99 [ms].
+Runs an error law (the phase law by default; ``BenchCase.law``) in continuous mode on a spinning
+satellite mock-up, then times ``VisualServo.step`` over many ticks in one of two regimes
+(:data:`REGIMES`): ``approach`` (from the moment the traces are trusted, the arm converging) and
+``goal`` (from the moment the desired view is held, the arm following the spin). As by default,
+the traces carry their fit between ω updates while it explains the images
+(``TraceEstimator(carry=True)``), which they can do mostly at the goal, where the camera barely
+moves; ``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full
+step is timed as it runs; its stages (camera kinematics, ego-motion compensation, the ω search,
+the trajectory fits, the error law, and the QP cost and solve) on a replay of the same frames,
+through timing wrappers installed only for that (see :func:`run_case`). Reports median / p90 /
+p99 [ms].
 
 Interleaved with the timed steps, in blocks of :data:`PINK_BLOCK` ticks,
 :class:`PinkReference` times a plain differential-IK step of `pink
 <https://github.com/stephane-caron/pink>`_ (``pink.solve_ik`` with one frame task) on exactly
 the same reduced Pinocchio model and QP backend, the reference our full step is held to
 (:data:`TARGETS`); both thus see the same machine load, which on a shared machine drifts by
-more than the targets' margins within a run. pink is optional:
+more than the targets' margins within a run. The classic law (``armservo bench --laws classic``)
+keeps no traces: its step is the floor of the others, the cost of everything but the traces
+and the trajectory error (input checks, kinematics, bounds, QP, output). pink is optional:
 ``pip install -e ".[bench]"``.
 
 Speed claims come from here, never from timed assertions in tests.
@@ -45,6 +48,7 @@ import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
 from armservo._io import json_safe
 from armservo.arm import CAMERA_FRAME, Arm
+from armservo.laws import LAWS, TrajectoryLaw
 from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import RigidTarget, satellite_mockup
@@ -60,7 +64,8 @@ GOAL_PX = 1.0
 #: The most simulated time [s] the ``goal`` regime waits for the goal before timing anyway.
 GOAL_WAIT_S = 120.0
 #: Our full step's median over pink's step median, per backend, that a case must not exceed.
-#: Backends not listed (proxqp...) are reported without a target.
+#: Backends not listed (proxqp...), and the classic law (no traces: the floor), are reported
+#: without a target.
 TARGETS: dict[str, float] = {"osqp": 0.5, "daqp": 1.0}
 #: Timing keys of a pink reference: ``update`` (forward kinematics and Jacobians), ``solve_ik``
 #: (QP build and solve) and ``step``, their sum, per tick.
@@ -87,7 +92,8 @@ class PinkUnavailableError(ImportError):
 
 @dataclass(frozen=True)
 class BenchCase:
-    """One benchmark configuration."""
+    """One benchmark configuration (``window_revolutions`` and ``carry`` apply to the laws that
+    keep traces, see :attr:`traces`)."""
 
     robot: str = "panda"
     markers: int = 4
@@ -95,10 +101,19 @@ class BenchCase:
     solver: str = "osqp"
     regime: str = "approach"
     carry: bool = True
+    law: str = "phase"
 
     def __post_init__(self) -> None:
         if self.regime not in REGIMES:
             raise ValueError(f"unknown regime {self.regime!r}; known: {', '.join(REGIMES)}")
+        if self.law not in LAWS:
+            raise ValueError(f"unknown law {self.law!r}; known laws: {', '.join(sorted(LAWS))}")
+
+    @property
+    def traces(self) -> bool:
+        """Whether the law keeps and fits traces (all but ``classic``)."""
+        law = LAWS[self.law]
+        return isinstance(law, type) and issubclass(law, TrajectoryLaw)
 
 
 @dataclass(frozen=True)
@@ -109,9 +124,11 @@ class BenchResult:
     ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
     decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
     ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
-    simulated time [s] at which timing started, ``pink`` the pink reference timed in blocks
-    between this case's steps (None without one). :attr:`qp_backend` counts the solves that
-    needed the backend (the others had their unconstrained minimiser within the bounds)."""
+    simulated time [s] at which timing started, ``held`` whether the goal regime found the
+    desired view held (False: it timed after :data:`GOAL_WAIT_S` anyway; True in the approach
+    regime), ``pink`` the pink reference timed in blocks between this case's steps (None
+    without one). :attr:`qp_backend` counts the solves that needed the backend (the others had
+    their unconstrained minimiser within the bounds)."""
 
     case: BenchCase
     ticks: int
@@ -121,6 +138,7 @@ class BenchResult:
     carried: int = 0
     start_s: float = 0.0
     pink: PinkResult | None = None
+    held: bool = True
 
     @property
     def qp_backend(self) -> int:
@@ -133,6 +151,7 @@ class BenchResult:
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
                 "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail),
                 "qp_backend": self.qp_backend, "carried": self.carried, "start_s": self.start_s,
+                "held": self.held,
                 "pink": None if self.pink is None else self.pink.as_dict()}
 
 
@@ -285,7 +304,7 @@ def _stats(seconds: Sequence[float]) -> Stats:
             float(np.mean(a)))
 
 
-def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
+def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
              pink: PinkReference | None = None) -> BenchResult:
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
@@ -299,34 +318,41 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
     (within :data:`REPLAY_ATOL`).
 
     Args:
-        case: robot, marker count, trajectory window [rev], QP backend, carried fits
+        case: robot, law, marker count, trajectory window [rev], QP backend, carried fits
             (``TraceEstimator(carry=...)``) and regime: timing
             starts after 1.5 revolutions (``approach``), or once the image error stayed under
-            :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later).
+            :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later,
+            ``BenchResult.held`` False: the classic law never holds a spinning target's view).
         ticks: timed ticks.
-        rate: spin rate of the target [rad/s].
+        rate: spin rate of the target [rad/s]; default 1 for the laws that keep traces, 0
+            for the classic law, which loses a spinning target and would time steps that hold
+            still instead of servoing. The regimes' times are then those at 1 rad/s.
         pink: the reference to interleave with the timed steps (warmed up by the caller).
 
     Raises:
         RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
     """
+    if rate is None:
+        rate = 1.0 if case.traces else 0.0
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
                        seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
 
+    trace_options = ({"window_revolutions": case.window_revolutions, "carry": case.carry}
+                     if case.traces else {})
+
     def make_servo() -> servo_mod.VisualServo:
-        return sc.servo(law="phase", solver=case.solver,
-                        window_revolutions=case.window_revolutions, carry=case.carry)
+        return sc.servo(law=case.law, solver=case.solver, **trace_options)
 
     servo = make_servo()
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
     fps = 1.0 / servo.dt
-    warmup = round(1.5 * 2 * math.pi / rate * fps)  # traces trusted after ~0.75 rev
+    warmup = round(1.5 * 2 * math.pi / (rate or 1.0) * fps)  # traces trusted after ~0.75 rev
     wait = warmup + (round(GOAL_WAIT_S * fps) if case.regime == "goal" else 0)
     steps: list[float] = []
     frames: list[tuple[float, Any, Any]] = []
     commands: list[Any] = []
-    start, held, i = -1, 0, 0
+    start, held, i, goal_held = -1, 0, 0, True
     pink_from = len(pink.updates) if pink is not None else 0
     while start < 0 or i < start + ticks:
         t = i * servo.dt
@@ -345,6 +371,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
             held = held + 1 if out.image_error_px < GOAL_PX else 0
             if i + 1 >= warmup and (case.regime == "approach" or held >= fps or i + 1 >= wait):
                 start = i + 1
+                goal_held = case.regime == "approach" or held >= fps
         q = sc.arm.integrate(q, out.qdot, servo.dt)
         i += 1
 
@@ -369,7 +396,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
     return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt,
-                       None if pink is None else pink.result(pink_from))
+                       None if pink is None else pink.result(pink_from), goal_held)
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -541,7 +568,8 @@ def compare_to_pink(results: Sequence[BenchResult], pink: Sequence[PinkResult]) 
             continue
         ours, theirs = r.stats["step"][0], p.stats["step"][0]
         ratio = ours / theirs if theirs > 0 else math.inf
-        target = TARGETS.get(r.case.solver)
+        # the targets are the full trace step's; the classic law's is only the floor
+        target = TARGETS.get(r.case.solver) if r.case.traces else None
         out.append(Comparison(r.case, ours, theirs, ratio, target,
                               None if target is None else ratio <= target))
     return out
@@ -564,26 +592,30 @@ def _markdown(head: Sequence[str], rows: Sequence[Sequence[str]], right: int) ->
 def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
-    head = ["robot", "markers", "window [rev]", "solver", "regime", "carry", "step median", "p90",
-            "p99", "mean", *STAGES, "carried", "QP backend", "QP failed"]
+    head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "carry", "step median",
+            "p90", "p99", "mean", *STAGES, "carried", "QP backend", "QP failed"]
     rows = []
     for r in results:
         c = r.case
         m, p90, p99, mean = r.stats["step"]
-        rows.append([c.robot, str(c.markers), f"{c.window_revolutions:g}", c.solver, c.regime,
-                     "yes" if c.carry else "no", f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
+        window = f"{c.window_revolutions:g}" if c.traces else "-"
+        carry = ("yes" if c.carry else "no") if c.traces else "-"
+        rows.append([c.robot, c.law, str(c.markers), window, c.solver,
+                     c.regime if r.held else f"{c.regime}, not held", carry,
+                     f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
                      *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
                      f"{r.qp_backend}/{sum(r.qp_detail.values())}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
-    return ("Servo step [ms] (phase law): median / p90 / p99 / mean of the full step; stage "
+    return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
             "columns are means per tick (the ω search and the refits run every few ticks when "
             "the fit is carried: amortised); regime: approach (timed from 1.5 rev, the arm "
             "converging) or goal (timed once the desired view is held); carried: ticks whose "
             "fit was carried, not refitted; QP backend: solves with active bounds, sent to "
             "the backend (the others are the unconstrained minimiser, within the bounds); "
             "QP failed: solves whose result the QP guard rejected (the arm then "
-            "decelerates).\n"
-            + _markdown(head, rows, right=6))
+            "decelerates); \"not held\": timed after the goal regime's wait without the "
+            "desired view held; window and carry \"-\": the law keeps no traces.\n"
+            + _markdown(head, rows, right=7))
 
 
 def format_pink_table(pink: Sequence[PinkResult]) -> str:
@@ -604,18 +636,20 @@ def format_pink_table(pink: Sequence[PinkResult]) -> str:
 
 def format_comparison(comparisons: Sequence[Comparison]) -> str:
     """The "vs pink" section: ratio of medians per case, its target and PASS / MISS."""
-    head = ["robot", "markers", "window [rev]", "solver", "regime", "ours", "pink", "ratio",
-            "target", "result"]
+    head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "ours", "pink",
+            "ratio", "target", "result"]
     rows = []
     for c in comparisons:
         k = c.case
         target = "report only" if c.target is None else f"<= {c.target:g}"
         result = "-" if c.passed is None else ("PASS" if c.passed else "MISS")
-        rows.append([k.robot, str(k.markers), f"{k.window_revolutions:g}", k.solver, k.regime,
-                     f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}", target, result])
+        rows.append([k.robot, k.law, str(k.markers), f"{k.window_revolutions:g}" if k.traces else "-",
+                     k.solver, k.regime, f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}",
+                     target, result])
     return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend; "
-            "pink timed in blocks between blocks of the case's steps)\n"
-            + _markdown(head, rows, right=5))
+            "pink timed in blocks between blocks of the case's steps; the targets hold the "
+            "steps of the laws that keep traces, the classic law's is the floor)\n"
+            + _markdown(head, rows, right=6))
 
 
 def format_report(report: BenchReport) -> str:

@@ -158,11 +158,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError("--markers must be >= 3 and --windows > 0")
     if args.ticks < 1:
         raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
-    for regime in args.regimes:  # BenchCase's own check, before any skip note is printed
-        try:
+    try:  # BenchCase's own checks, before any skip note is printed
+        for regime in args.regimes:
             BenchCase(regime=regime)
-        except ValueError as exc:
-            raise UsageError(str(exc)) from None
+        for law in args.laws:
+            BenchCase(law=law)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     if not solvers:
         raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
@@ -173,8 +175,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise UsageError(f"cannot write {args.json}: {exc}") from None
     for note in skipped:
         print(f"armservo bench: {note}", file=sys.stderr)
-    cases = [BenchCase(r, m, w, s, g, args.carry) for r in args.robots for m in args.markers
-             for w in args.windows for s in solvers for g in args.regimes]
+    cases = [BenchCase(r, m, w, s, g, args.carry, law) for law in args.laws for r in args.robots
+             for m in args.markers for w in args.windows for s in solvers for g in args.regimes]
 
     def progress(res: BenchResult) -> None:
         c, (med, p90, p99, _) = res.case, res.stats["step"]
@@ -302,14 +304,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("bench", help="per-tick latency of the servo step, by stage, against pink",
-                       description="Times VisualServo.step (phase law, continuous) after warm-up "
-                                   "and its stages; medians, p90 and p99 in ms. In the same run, "
-                                   "pink.solve_ik with one frame task on the same model and QP "
+                       description="Times VisualServo.step (phase law by default, continuous) "
+                                   "after warm-up and its stages; medians, p90 and p99 in ms. In "
+                                   "the same run, pink.solve_ik with one frame task on the same "
+                                   "model and QP "
                                    "backend as the reference (pip install -e \".[bench]\"; "
                                    "--no-pink skips it), with the ratio of medians and its target "
                                    "per case. JSON with --json.")
     p.add_argument("--robots", type=_csv(str), default=("panda", "ur5"), help="comma-separated robots")
     p.add_argument("--markers", type=_csv(int), default=(4, 16, 64), help="comma-separated marker counts")
+    p.add_argument("--laws", type=_csv(str), default=("phase",),
+                   help="comma-separated error laws (default phase; classic keeps no traces: its "
+                        "step is the floor of the others)")
     p.add_argument("--windows", type=_csv(float), default=(1.0,),
                    help="comma-separated trajectory windows [revolutions]")
     p.add_argument("--solvers", type=_csv(str), default=None,

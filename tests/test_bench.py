@@ -65,7 +65,7 @@ def test_run_case_reports_every_stage() -> None:
     # at most one QP per tick, each counted
     assert 0 < sum(res.qp_detail.values()) <= 20 and 0 <= res.qp_failed <= sum(res.qp_detail.values())
     table = format_table([res])
-    assert "| panda | 5 " in table.replace("  ", " ").replace("  ", " ")
+    assert "| panda | phase | 5 " in table.replace("  ", " ").replace("  ", " ")
     assert "step median" in table and "QP failed" in table
 
 
@@ -106,6 +106,33 @@ def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
     assert goal.as_dict()["qp_backend"] == 0 and "QP backend" in format_table([goal])
     with pytest.raises(ValueError, match="unknown regime 'cruise'"):
         BenchCase(regime="cruise")
+
+
+def test_classic_law_is_the_floor_without_traces() -> None:
+    """The classic law keeps no traces: by default it servoes a still target (it loses a
+    spinning one, and would time steps that hold still), solves a QP every tick, reaches and
+    holds the desired view, and has no target of its own (only the floor of the others)."""
+    floor = BenchCase("panda", markers=4, solver="daqp", regime="goal", law="classic")
+    assert not floor.traces and BenchCase(law="paper").traces
+    res = run_case(floor, ticks=20)
+    assert res.held and sum(res.qp_detail.values()) == 20 and res.qp_failed == 0
+    assert res.carried == 0 and res.stats["trajectory_fit"][3] == 0.0
+    row = next(line for line in format_table([res]).splitlines() if line.startswith("| panda "))
+    cells = [c.strip() for c in row.split("|")]
+    assert cells[2] == "classic" and cells[4] == "-" and cells[6] == "goal" and cells[7] == "-"
+    [cmp] = compare_to_pink([res], [_fake_pink("daqp", 0.1)])
+    assert cmp.target is None and cmp.passed is None and "report only" in format_comparison([cmp])
+    with pytest.raises(ValueError, match="unknown law 'nope'; known laws: classic, on_ellipse"):
+        BenchCase(law="nope")
+
+
+def test_goal_never_held_is_timed_anyway_and_said() -> None:
+    """A law that never holds the view (classic on a spinning target) is timed after the goal
+    regime's wait, and the table says so."""
+    res = run_case(BenchCase("panda", markers=4, regime="goal", law="classic"), ticks=5, rate=1.0)
+    assert not res.held and res.as_dict()["held"] is False
+    assert res.start_s == pytest.approx(1.5 * 2 * math.pi + bench_mod.GOAL_WAIT_S, abs=0.05)
+    assert "| goal, not held " in format_table([res])
 
 
 @pytest.mark.parametrize("solver", ["osqp", "daqp"])
@@ -258,7 +285,7 @@ def test_cli_bench_carries_fits_unless_told_not_to(capsys: pytest.CaptureFixture
         assert cli.main([*base, *flag]) == 0
         row = next(line for line in capsys.readouterr().out.splitlines()
                    if line.startswith("| panda "))
-        assert [c.strip() for c in row.split("|")][6] == shown
+        assert [c.strip() for c in row.split("|")][7] == shown
 
 
 @pytest.mark.usefixtures("fake_cases")
@@ -288,7 +315,8 @@ def test_run_bench_report_is_json_ready(monkeypatch: pytest.MonkeyPatch) -> None
 
 
 @pytest.mark.parametrize("argv", [["--robots", "nope"], ["--solvers", "nosuch"], ["--markers", "2"],
-                                  ["--markers", "x"], ["--ticks", "0"], ["--regimes", "cruise"]])
+                                  ["--markers", "x"], ["--ticks", "0"], ["--regimes", "cruise"],
+                                  ["--laws", "phase,nope"]])
 def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     try:
         rc = cli.main(["bench", *argv])
