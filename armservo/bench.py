@@ -326,7 +326,10 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         ticks: timed ticks.
         rate: spin rate of the target [rad/s]; default 1 for the laws that keep traces, 0
             for the classic law, which loses a spinning target and would time steps that hold
-            still instead of servoing. The regimes' times are then those at 1 rad/s.
+            still instead of servoing. The regimes' times are then those at 1 rad/s. The
+            classic law also starts nearer (5-10 cm, 5-15° from the desired view, instead of
+            15-25 cm, 20-45°): from the far start it loses the UR5's markers within 1.4 s even
+            on a still target (up to 1 m/s of camera speed, near the wrist singularity).
         pink: the reference to interleave with the timed steps (warmed up by the caller).
 
     Raises:
@@ -334,8 +337,9 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
     """
     if rate is None:
         rate = 1.0 if case.traces else 0.0
+    offset_m, offset_deg = ((0.15, 0.25), (20, 45)) if case.traces else ((0.05, 0.10), (5, 15))
     sc = make_scenario(case.robot, target=grid_target(case.markers), rate=rate, standoff=0.4,
-                       seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
+                       seed=1, offset_m=offset_m, offset_deg=offset_deg)
 
     trace_options = ({"window_revolutions": case.window_revolutions, "carry": case.carry}
                      if case.traces else {})

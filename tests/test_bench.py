@@ -3,6 +3,7 @@ timing assertions: speed claims come from the bench itself)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -109,18 +110,20 @@ def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
 
 
 def test_classic_law_is_the_floor_without_traces() -> None:
-    """The classic law keeps no traces: by default it servoes a still target (it loses a
-    spinning one, and would time steps that hold still), solves a QP every tick, reaches and
-    holds the desired view, and has no target of its own (only the floor of the others)."""
-    floor = BenchCase("panda", markers=4, solver="daqp", regime="goal", law="classic")
-    assert not floor.traces and BenchCase(law="paper").traces
-    res = run_case(floor, ticks=20)
-    assert res.held and sum(res.qp_detail.values()) == 20 and res.qp_failed == 0
+    """The classic law keeps no traces: by default it servoes a still target from a near start
+    (it loses a spinning one, and would time steps that hold still), solves a QP every tick,
+    reaches and holds the desired view on both robots, and has no target of its own (only the
+    floor of the others)."""
+    assert not BenchCase(law="classic").traces and BenchCase(law="paper").traces
+    for robot in ("panda", "ur5"):  # (from the far start it lost the UR5's markers)
+        floor = BenchCase(robot, markers=4, solver="daqp", regime="goal", law="classic")
+        res = run_case(floor, ticks=20)
+        assert res.held and sum(res.qp_detail.values()) == 20 and res.qp_failed == 0
     assert res.carried == 0 and res.stats["trajectory_fit"][3] == 0.0
-    row = next(line for line in format_table([res]).splitlines() if line.startswith("| panda "))
+    row = next(line for line in format_table([res]).splitlines() if line.startswith("| ur5 "))
     cells = [c.strip() for c in row.split("|")]
     assert cells[2] == "classic" and cells[4] == "-" and cells[6] == "goal" and cells[7] == "-"
-    [cmp] = compare_to_pink([res], [_fake_pink("daqp", 0.1)])
+    [cmp] = compare_to_pink([res], [dataclasses.replace(_fake_pink("daqp", 0.1), robot="ur5")])
     assert cmp.target is None and cmp.passed is None and "report only" in format_comparison([cmp])
     with pytest.raises(ValueError, match="unknown law 'nope'; known laws: classic, on_ellipse"):
         BenchCase(law="nope")
