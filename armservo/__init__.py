@@ -7,6 +7,7 @@ built on top of it.
 
 from armservo.arm import Arm
 from armservo.camera import Camera
+from armservo.gain import AdaptiveGain
 from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, make_law
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPResult, QPSolver, QPStatus
@@ -17,6 +18,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "LAWS",
+    "AdaptiveGain",
     "Arm",
     "Camera",
     "ErrorLaw",

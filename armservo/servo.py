@@ -27,6 +27,7 @@ from armservo._linalg import sym_eig
 from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
+from armservo.gain import AdaptiveGain
 from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, TrajectoryLaw, make_law
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPSolver, QPStatus, task_cost
@@ -103,7 +104,9 @@ class VisualServo:
             ``observe_frames`` frames until the traces can be trusted, fit, move for
             ``move_frames`` frames on that fit, repeat).
         solver: ``"osqp"`` or any installed qpsolvers backend name.
-        gain: λ [1/s], the exponential decay rate asked of the error.
+        gain: λ [1/s], the exponential decay rate asked of the error; or an
+            :class:`~armservo.gain.AdaptiveGain`, λ as a function of ‖e‖∞ (high near the goal,
+            low far from it).
         damping: μ, Levenberg-Marquardt damping of the QP [-].
         posture_weight: ε, weight of the pull to the home posture, which acts in the task's
             null space only [-].
@@ -130,7 +133,7 @@ class VisualServo:
         mode: str = "continuous",
         observe_frames: int = 30,
         move_frames: int = 30,
-        gain: float = 1.5,
+        gain: float | AdaptiveGain = 1.5,
         damping: float = 1e-6,
         posture_weight: float = 1.0,
         posture_gain: float = 1.0,
@@ -152,7 +155,8 @@ class VisualServo:
         self.k = desired.shape[0]
         self.depth = positive(depth, "depth")
         self.dt = positive(dt, "dt")
-        self.gain = positive(gain, "gain")
+        self.gain: float | AdaptiveGain = gain if isinstance(gain, AdaptiveGain) \
+            else positive(gain, "gain")
         self.damping = float(damping)
         self.posture_weight = float(posture_weight)
         self.posture_gain = float(posture_gain)
@@ -280,7 +284,8 @@ class VisualServo:
             return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.HOLD, law,
                                 n_visible, Jc=Jc)
         J = law.L @ Jc
-        H, g = task_cost(J, law.error, self.gain, self.damping, self.posture_weight,
+        gain = self.gain(law.error) if isinstance(self.gain, AdaptiveGain) else self.gain
+        H, g = task_cost(J, law.error, gain, self.damping, self.posture_weight,
                          self.posture_gain * (self.arm.q_home - q_arr), self._nullspace(J))
         res = self.qp.solve(H, g, bounds)
         if res.status is not QPStatus.SOLVED:
