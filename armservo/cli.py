@@ -307,8 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Times VisualServo.step (phase law by default, continuous) "
                                    "after warm-up and its stages; medians, p90 and p99 in ms. In "
                                    "the same run, pink.solve_ik with one frame task on the same "
-                                   "model and QP "
-                                   "backend as the reference (pip install -e \".[bench]\"; "
+                                   "model and QP backend as the reference (pip install -e "
+                                   "\".[bench]\"; "
                                    "--no-pink skips it), with the ratio of medians and its target "
                                    "per case. JSON with --json.")
     p.add_argument("--robots", type=_csv(str), default=("panda", "ur5"), help="comma-separated robots")

@@ -5,12 +5,16 @@ estimate wrong, that is a fast motion the linearised task does not describe. Mea
 classic law on a still target, from the UR5's far start (25 cm and 27° from the goal, the
 target at 0.6-0.76 m against the assumed 0.4 m, next to a wrist singularity), reached 1 m/s at
 λ = 1.5/s and lost the markers within 1.4 s. A gain that is high near the goal and low far from
-it keeps both the final convergence rate and a gentle start:
+it keeps the final convergence rate and starts gently, at the price of a slower approach from
+near starts (measured: 5-7 s instead of 3 s to 1 px for the classic law):
 
     λ(x) = λ∞ + (λ₀ - λ∞) · exp(-λ'₀ x / (λ₀ - λ∞)),    x = ‖e‖∞
 
 so that ``λ(0) = λ₀``, ``λ → λ∞`` for large errors and ``-dλ/dx(0) = λ'₀``. The error ``e`` is in
 normalised image units (0.1 is 60 px at f = 600 px).
+
+Not for the tumbling target as it stands: with the phase law and the defaults, 47 instead of 52
+of 60 closed-loop runs (Panda and UR5, axes x, y, oblique, 0.1-2 rad/s, two seeds) converged.
 """
 
 from __future__ import annotations
