@@ -48,7 +48,7 @@ import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
 from armservo._io import json_safe
 from armservo.arm import CAMERA_FRAME, Arm
-from armservo.laws import LAWS, TrajectoryLaw
+from armservo.laws import LAWS, keeps_traces
 from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import RigidTarget, satellite_mockup
@@ -112,8 +112,7 @@ class BenchCase:
     @property
     def traces(self) -> bool:
         """Whether the law keeps and fits traces (all but ``classic``)."""
-        law = LAWS[self.law]
-        return isinstance(law, type) and issubclass(law, TrajectoryLaw)
+        return keeps_traces(self.law)
 
 
 @dataclass(frozen=True)

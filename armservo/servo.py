@@ -28,7 +28,7 @@ from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.gain import AdaptiveGain
-from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, TrajectoryLaw, make_law
+from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, keeps_traces, make_law
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPSolver, QPStatus, task_cost
 
@@ -169,8 +169,7 @@ class VisualServo:
         self.mode = mode
         self.observe_frames = int(observe_frames)
         self.move_frames = int(move_frames)
-        if mode == "stop_and_go" and isinstance(law, str) and isinstance(LAWS.get(law), type) \
-                and issubclass(LAWS[law], TrajectoryLaw):  # type: ignore[arg-type]
+        if mode == "stop_and_go" and isinstance(law, str) and keeps_traces(law):
             # The camera is still while observing: nothing to compensate.
             law_options.setdefault("compensate", False)
         self.law = make_law(law, **law_options)

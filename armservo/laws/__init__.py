@@ -27,6 +27,13 @@ LAWS: dict[str, Callable[..., ErrorLaw]] = {
 DEFAULT_LAW = "phase"
 
 
+def keeps_traces(name: str) -> bool:
+    """Whether the law of that name keeps and fits traces (a :class:`TrajectoryLaw`; all but
+    ``classic``). False for an unknown name."""
+    law = LAWS.get(name)
+    return isinstance(law, type) and issubclass(law, TrajectoryLaw)
+
+
 def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
     """Law by name (or pass an :class:`ErrorLaw` through).
 
@@ -53,5 +60,6 @@ __all__ = [
     "PhaseLaw",
     "TrajectoryLaw",
     "inactive",
+    "keeps_traces",
     "make_law",
 ]
