@@ -57,9 +57,12 @@ STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "error
           "qp_solve")
 #: Backends benchmarked by default, those installed (osqp always is).
 DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
-#: Timing regimes: ``approach`` starts 1.5 revolutions in (traces trusted, arm converging),
-#: ``goal`` once the servo's image error stayed under :data:`GOAL_PX` for a second.
+#: Timing regimes: ``approach`` from the first tick the servo acts (traces trusted) until the
+#: desired view is held, ``goal`` once the servo's image error stayed under :data:`GOAL_PX` for
+#: a second.
 REGIMES = ("approach", "goal")
+#: Servo statuses of a tick that acts on the target (the approach regime starts at the first).
+_ACTING = (servo_mod.ServoStatus.OK, servo_mod.ServoStatus.STILL_TARGET)
 GOAL_PX = 1.0
 #: The most simulated time [s] the ``goal`` regime waits for the goal before timing anyway.
 GOAL_WAIT_S = 120.0
@@ -120,8 +123,10 @@ class BenchResult:
     """Latency statistics [ms] of one case: ``step`` and each stage -> (median, p90, p99, mean).
 
     Some stages run only every few ticks (the ω search): their mean is the amortised cost.
-    ``qp_failed`` counts the QP solves of the timed ticks that failed (the servo then
-    decelerates instead of following the backend), ``qp_detail`` the backend's status texts,
+    ``ticks`` counts the timed ticks (in the approach regime fewer than asked when the arm
+    reached the goal sooner), ``qp_failed`` the QP solves of the timed ticks that failed (the
+    servo then decelerates instead of following the backend), ``qp_detail`` the backend's
+    status texts,
     ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
     simulated time [s] at which timing started, ``held`` whether the goal regime found the
     desired view held (False: it timed after :data:`GOAL_WAIT_S` anyway; True in the approach
@@ -318,11 +323,15 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
 
     Args:
         case: robot, law, marker count, trajectory window [rev], QP backend, carried fits
-            (``TraceEstimator(carry=...)``) and regime: timing
-            starts after 1.5 revolutions (``approach``), or once the image error stayed under
-            :data:`GOAL_PX` for 1 s after that (``goal``; at most :data:`GOAL_WAIT_S` later,
-            ``BenchResult.held`` False: the classic law never holds a spinning target's view).
-        ticks: timed ticks.
+            (``TraceEstimator(carry=...)``) and regime. ``approach``: timing starts at the
+            first tick the servo acts on the target (status ``ok`` or ``still_target``: the
+            traces trusted, after about 0.75 rev) and ends when the image error has stayed
+            under :data:`GOAL_PX` for 1 s, the ticks of that second excluded: only ticks of
+            the arm converging (``BenchResult.ticks`` then counts fewer than ``ticks``).
+            ``goal``: timing starts 1.5 revolutions in, once the image error stayed under
+            :data:`GOAL_PX` for 1 s (at most :data:`GOAL_WAIT_S` later, ``BenchResult.held``
+            False: the classic law never holds a spinning target's view).
+        ticks: the most ticks timed (all of them at the goal).
         rate: spin rate of the target [rad/s]; default 1 for the laws that keep traces, 0
             for the classic law, which loses a spinning target and would time steps that hold
             still instead of servoing. The regimes' times are then those at 1 rad/s. The
@@ -350,14 +359,17 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
     fps = 1.0 / servo.dt
-    warmup = round(1.5 * 2 * math.pi / (rate or 1.0) * fps)  # traces trusted after ~0.75 rev
-    wait = warmup + (round(GOAL_WAIT_S * fps) if case.regime == "goal" else 0)
+    approach = case.regime == "approach"
+    hold_ticks = round(fps)  # "held": under GOAL_PX for a second
+    # (the goal regime from 1.5 rev in: the traces are trusted after ~0.75 rev)
+    warmup = 0 if approach else round(1.5 * 2 * math.pi / (rate or 1.0) * fps)
+    wait = warmup + round(GOAL_WAIT_S * fps)
     steps: list[float] = []
     frames: list[tuple[float, Any, Any]] = []
     commands: list[Any] = []
-    start, held, i, goal_held = -1, 0, 0, True
+    start, held, i, goal_held, end = -1, 0, 0, True, ticks
     pink_from = len(pink.updates) if pink is not None else 0
-    while start < 0 or i < start + ticks:
+    while start < 0 or i < start + end:
         t = i * servo.dt
         px = world.observe(t, q)
         frames.append((t, q, px))
@@ -369,14 +381,23 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
                 for _ in range(len(steps) - (len(pink.updates) - pink_from)):
                     pink.tick()
+            if approach:
+                held = held + 1 if out.image_error_px < GOAL_PX else 0
+                if held >= hold_ticks:  # at the goal: the approach ended where this began
+                    end = max(len(steps) - held, 1)
         else:
             out = servo.step(t, q, px)
-            held = held + 1 if out.image_error_px < GOAL_PX else 0
-            if i + 1 >= warmup and (case.regime == "approach" or held >= fps or i + 1 >= wait):
-                start = i + 1
-                goal_held = case.regime == "approach" or held >= fps
+            if approach:
+                if out.status in _ACTING or i + 1 >= wait:
+                    start = i + 1
+            else:
+                held = held + 1 if out.image_error_px < GOAL_PX else 0
+                if i + 1 >= warmup and (held >= hold_ticks or i + 1 >= wait):
+                    start = i + 1
+                    goal_held = held >= hold_ticks
         q = sc.arm.integrate(q, out.qdot, servo.dt)
         i += 1
+    del steps[end:], commands[end:], frames[start + end:]
 
     replay = make_servo()
     per_stage: dict[str, list[float]] = defaultdict(list)
@@ -398,7 +419,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
-    return BenchResult(case, ticks, stats, failed, dict(details), carried, start * servo.dt,
+    return BenchResult(case, len(steps), stats, failed, dict(details), carried, start * servo.dt,
                        None if pink is None else pink.result(pink_from), goal_held)
 
 
@@ -611,9 +632,10 @@ def format_table(results: Sequence[BenchResult]) -> str:
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
             "columns are means per tick (the ω search and the refits run every few ticks when "
-            "the fit is carried: amortised); regime: approach (timed from 1.5 rev, the arm "
-            "converging) or goal (timed once the desired view is held); carried: ticks whose "
-            "fit was carried, not refitted; QP backend: solves with active bounds, sent to "
+            "the fit is carried: amortised); regime: approach (timed from the first tick the "
+            "servo acts until the view is held: the arm converging) or goal (timed once the "
+            "desired view is held); carried: ticks whose fit was carried, not refitted, out "
+            "of the ticks timed; QP backend: solves with active bounds, sent to "
             "the backend (the others are the unconstrained minimiser, within the bounds); "
             "QP failed: solves whose result the QP guard rejected (the arm then "
             "decelerates); \"not held\": timed after the goal regime's wait without the "

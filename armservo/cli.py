@@ -322,8 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated QP backends (default osqp,daqp,proxqp; those not "
                         "installed are skipped with a message)")
     p.add_argument("--regimes", type=_csv(str), default=("approach", "goal"),
-                   help="comma-separated timing regimes: approach (from 1.5 rev, the arm "
-                        "converging), goal (once the desired view is held)")
+                   help="comma-separated timing regimes: approach (from the first tick the servo "
+                        "acts until the view is held), goal (once the desired view is held)")
     p.add_argument("--carry", action=argparse.BooleanOptionalAction, default=True,
                    help="carry the last fit between ω updates while it explains the images "
                         "(the default, TraceEstimator(carry=True)); --no-carry refits every "

@@ -34,6 +34,15 @@ from armservo.fits import (
 
 FloatArray = NDArray[np.float64]
 
+#: A sample's depth is taken from the fit's 3D orbit only where the orbit point at the sample's
+#: phase lies within this fraction of its depth from the sample's own capture ray (0.2: about
+#: 11°, 120 px at f = 600 px); farther, the orbit does not explain that sample (a bad or aliased
+#: fit, a wrong phase) and its projection on the ray is no depth at all (it gave -0.14 to 16 m
+#: on the UR5 runs). Measured on the sweep's 48 phase runs: 0.02 converged 35, 0.1 41, 0.2 and
+#: 0.4 42 (40 without orbit depths); presumably a tight test puts profile depths next to orbit
+#: depths in one window.
+_RAY_TOL = 0.2
+
 
 class TraceBuffer:
     """Ring buffer of the last ``capacity`` frames: timestamps, normalised points, camera poses.
@@ -94,6 +103,13 @@ class TraceBuffer:
     def distances(self, position: FloatArray, last: int | None = None) -> FloatArray:
         """Distance [m] of each stored camera position (n,), oldest first, to ``position``."""
         return np.linalg.norm(self._p[self._slice(last)] - np.asarray(position), axis=1)
+
+    def rays(self, last: int | None = None, markers: NDArray[np.intp] | None = None
+             ) -> tuple[FloatArray, FloatArray]:
+        """Capture rays ``R [x, y, 1]`` in the world frame (k, n, 3) (``markers``: those rows
+        only) and camera positions (n, 3) [m] of the newest ``last`` frames (views)."""
+        s = self._slice(last)
+        return (self._ray[:, s] if markers is None else self._ray[markers, s]), self._p[s]
 
     def times(self, last: int | None = None) -> FloatArray:
         """Timestamps (n,) oldest first, of the newest ``last`` frames (default all)."""
@@ -357,7 +373,8 @@ class TraceEstimator:
         self._omega: float | None = None
         self._omega_hint: float | None = None
         self._still = False
-        self._fit_prev: TrajectoryFit | None = None
+        # the last trusted fit and the camera it was made in
+        self._fit_prev: tuple[TrajectoryFit, pin.SE3] | None = None
         self._ref_phase: float | None = None
         self._pending: TraceEstimate | None = None  # last untrusted estimate, before ω is known
         self._since_search = 0
@@ -393,23 +410,59 @@ class TraceEstimator:
         law's τ*: the desired view); None: Ẑ is the mean depth over each orbit."""
         self._ref_phase = phase
 
-    def _depths(self, t: FloatArray, depth: float) -> float | FloatArray:
-        """Per-sample depths (k, n) [m] for compensation, from the last projective fit.
+    def _depths(self, t: FloatArray, depth: float, markers: NDArray[np.intp] | None = None
+                ) -> float | FloatArray:
+        """Per-sample depths (k, n) [m] for compensation at times ``t`` (the newest ``t.size``
+        frames), each along the sample's own capture ray, from the last projective fit;
+        ``markers``: those rows only.
+
+        The fit's orbits, scaled so that the depth in the camera it was made in is Ẑ at the
+        reference phase, are 3D circles ``X(φ) = M u(φ)`` (:func:`world_orbits`). A sample
+        captured at phase φ from the camera at ``p`` with ray ``r = R [x, y, 1]`` lies at
+        ``p + Z r``; its depth is the projection ``Z = (X(φ) - p)·r / r·r`` of the orbit point on
+        that ray: exact with the true Ẑ, from whatever camera the sample was taken. (The depth
+        the fit gives in its own camera is wrong by the camera's displacement along the ray:
+        with the camera approaching at 2 cm/s it put the fit 14 px off.)
+
+        Where the orbit does not explain the sample (a bad or aliased fit, a wrong phase), its
+        point lies off the ray and the projection is no depth at all; there, beyond
+        :data:`_RAY_TOL` · Z from the ray or nearer than 5 cm, the sample keeps the fit's depth
+        profile in its own camera (:meth:`_depths_profile`).
+        """
+        if not self.depth_from_fit or self._fit_prev is None:
+            return depth
+        fit, fit_pose = self._fit_prev
+        if fit.model != "projective":
+            return depth
+        M = world_orbits(fit, fit_pose, depth, self._ref_phase)  # (k, 3, 3)
+        params, valid = fit.params, fit.valid
+        if markers is not None:
+            M, params, valid = M[markers], params[markers], valid[markers]
+        ph = fit.phase_at(t)
+        U = np.stack([np.cos(ph), np.sin(ph), np.ones_like(ph)])  # (3, n)
+        base = self._depths_profile(params, valid, U, depth)
+        ray, p = self.buffer.rays(t.size, markers)  # the window: the newest t.size frames
+        d = np.matmul(M, U).transpose(0, 2, 1) - p  # (k, n, 3): capture camera -> orbit point
+        dr = np.einsum("kni,kni->kn", d, ray)
+        Z = dr / np.einsum("kni,kni->kn", ray, ray)  # (|r| >= 1: its third coordinate is 1)
+        off2 = np.einsum("kni,kni->kn", d, d) - dr * Z  # squared distance of the point to the ray
+        ok = valid[:, None] & (Z > 0.05) & (off2 <= (_RAY_TOL * Z) ** 2)
+        return np.where(ok, Z, base)  # (unseen samples: NaN rays, not ok)
+
+    def _depths_profile(self, params: FloatArray, valid: NDArray[np.bool_], U: FloatArray,
+                        depth: float) -> FloatArray:
+        """The depth profile (k, n) [m] of projective fits ``params`` (k, 3, 3) at the phases
+        ``U = [cos φ, sin φ, 1]`` (3, n): depths in the camera the fit was made in.
 
         The homogeneous depth ``w(φ) = H[2]·[cos φ, sin φ, 1]`` of a projective trajectory is
         proportional to the marker's depth: its relative variation along the orbit is known,
-        only the scale is not. Scaled so that the depth is Ẑ at the reference phase, it makes
-        compensation exact for the depth profile of an oblique orbit (markers nearer and
-        farther than Ẑ), which a single Ẑ gets wrong by the orbit's whole depth range.
+        only the scale is not. Scaled so that the depth is Ẑ at the reference phase, it gets
+        the depth profile of an oblique orbit right (markers nearer and farther than Ẑ), which
+        a single Ẑ gets wrong by the orbit's whole depth range; clipped to 0.25-4 Ẑ.
         """
-        fit = self._fit_prev
-        if not self.depth_from_fit or fit is None or fit.model != "projective":
-            return depth
-        h3 = fit.params[:, 2, :]  # (k, 3)
-        ph = fit.phase_at(t)
-        w = h3[:, :1] * np.cos(ph) + h3[:, 1:2] * np.sin(ph) + h3[:, 2:3]  # (k, n)
-        w_ref = _reference_depths(fit.params, self._ref_phase)
-        ok = fit.valid & (w_ref > 1e-9)
+        w = params[:, 2, :] @ U  # (k, n)
+        w_ref = _reference_depths(params, self._ref_phase)
+        ok = valid & (w_ref > 1e-9)
         ratio = np.where(ok[:, None], w / np.where(ok, w_ref, 1.0)[:, None], 1.0)
         # A bad fit must not send samples to absurd depths.
         return depth * np.clip(ratio, 0.25, 4.0)
@@ -422,9 +475,7 @@ class TraceEstimator:
         if not self.compensate:
             xy = self.buffer.raw(last)
             return t, xy if markers is None else xy[markers]
-        Z = self._depths(t, depth)
-        if markers is not None and not isinstance(Z, float):
-            Z = Z[markers]
+        Z = self._depths(t, depth, markers)
         return t, self.buffer.compensated(camera_pose, Z, last, markers)
 
     def _frames_for(self, omega: float, revolutions: float) -> int:
@@ -584,7 +635,7 @@ class TraceEstimator:
         # Only a rate that gave trusted fits becomes the warm start and sizes the window: a
         # rate from a short, early window must not lock the estimator onto its own window.
         self._omega = omega
-        self._fit_prev = fit
+        self._fit_prev = fit, camera_pose.copy()
         if self.carry:
             self._carried = _Carried(
                 world_orbits(fit, camera_pose, depth, self._ref_phase),

@@ -93,13 +93,19 @@ def test_stages_come_from_a_replay_that_must_match_the_run(monkeypatch: pytest.M
 
 
 def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
-    """Timing starts once the image error stayed under GOAL_PX for a second, after the 1.5 rev
-    of the approach regime; at the goal the camera barely moves and the fit is carried on
-    most ticks (refitted on the ω updates, one frame in six)."""
+    """The approach regime times the arm converging: from the first tick the servo acts (the
+    traces trusted after 0.75 rev at 1 rad/s) until the view is held, that last second
+    excluded. The goal regime starts once the image error stayed under GOAL_PX for a second,
+    1.5 rev in at the earliest; there the camera barely moves and the fit is carried on most
+    ticks (refitted on the ω updates, one frame in six)."""
     approach = run_case(BenchCase("panda", markers=4, carry=False), ticks=30)
+    whole = run_case(BenchCase("panda", markers=4), ticks=1000)
     goal = run_case(BenchCase("panda", markers=4, regime="goal"), ticks=30)
-    assert approach.start_s == pytest.approx(1.5 * 2 * math.pi, abs=0.05)
-    assert approach.start_s + 1.0 < goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
+    assert 0.75 * 2 * math.pi < approach.start_s < 0.8 * 2 * math.pi and approach.ticks == 30
+    # the approach ends at the goal, well before its budget of ticks
+    assert whole.start_s == approach.start_s and 30 < whole.ticks < 300
+    assert whole.start_s + whole.ticks * bench_mod.DT + 1.0 <= goal.start_s + 1e-9
+    assert 1.5 * 2 * math.pi <= goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
     assert 20 <= goal.carried <= 26
     assert "| goal " in format_table([goal]) and approach.carried == 0  # carry=False: refit
     # holding the view, no bound is active: every QP is the unconstrained minimiser

@@ -22,8 +22,9 @@ def project(P_world: np.ndarray, pose: pin.SE3) -> np.ndarray:
 
 
 def circle_points(t: np.ndarray, rate: float, radius: float = 0.08, depth: float = 0.5,
-                  tilt: float = 0.6) -> np.ndarray:
-    """(n, k=3, 3) world points of 3 markers on circles about a tilted axis, camera at origin."""
+                  tilt: float = 0.6, stack: float = 0.01) -> np.ndarray:
+    """(n, k=3, 3) world points of 3 markers on circles about a tilted axis, camera at origin;
+    marker i's circle is ``i * stack`` [m] along the axis from the first."""
     axis = np.array([0.0, math.sin(tilt), math.cos(tilt)])
     u = np.cross(axis, [1.0, 0.0, 0.0])
     u /= np.linalg.norm(u)
@@ -32,7 +33,7 @@ def circle_points(t: np.ndarray, rate: float, radius: float = 0.08, depth: float
     offs = np.array([0.0, 2.1, 4.0])
     ph = rate * t[:, None] + offs[None, :]
     return (c + radius * (np.cos(ph)[..., None] * u + np.sin(ph)[..., None] * v)
-            + 0.01 * np.arange(3)[None, :, None] * axis)
+            + stack * np.arange(3)[None, :, None] * axis)
 
 
 def test_ring_buffer_keeps_the_newest_frames_in_order() -> None:
@@ -320,6 +321,40 @@ def test_between_omega_updates_the_fit_is_carried_and_matches_a_refit() -> None:
     # one refit per ω update (6 frames at 30 fps), carried in between
     assert 35 <= sum(refitted) <= 45 and sum(refitted) < len(refitted) / 5
     assert worst * 600 < 0.5, f"carried orbits {worst * 600:.3f} px from a refit"
+
+
+def test_a_window_taken_while_approaching_along_the_axis_is_compensated_exactly() -> None:
+    """A camera approaching the target along its optical axis at 2 cm/s (16 cm per turn): each
+    past sample is compensated with its depth along its *own* capture ray, so with the true
+    Ẑ the window lands on the current camera's orbits and so does the fit. With the depth the
+    fit's profile gives from the current camera (the samples' old depths), the fit was 14 px
+    off."""
+    rate = 0.8
+    t = np.arange(0, 16.0, 1 / FPS)
+    pts = circle_points(t, rate, tilt=0.9, stack=0.0)  # one circle: one Ẑ is every marker's
+    est = TraceEstimator(3, FPS)
+    checked, worst = 0, 0.0
+    for i, ti in enumerate(t):
+        cam = pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.02 * (t[-1] - ti)]))
+        est.push(ti, project(pts[i], cam), cam)
+        est_i = est.estimate(cam, 0.5 - cam.translation[2])  # the orbits' centre depth
+        if ti < 12.0:
+            continue
+        assert est_i.status is TraceStatus.OK and est_i.fit is not None
+        times = ti + np.linspace(0.0, 2 * math.pi / rate, 12)
+        pred = est_i.fit.predict(est_i.fit.phase_at(times))
+        true = np.stack([project(p, cam) for p in circle_points(times, rate, tilt=0.9, stack=0.0)],
+                        axis=1)
+        worst = max(worst, float(np.max(np.abs(pred - true))))
+        checked += 1
+    assert checked == 120
+    assert abs(est_i.omega - rate) < 1e-3 * rate
+    assert worst * 600 < 1.0, f"fit {worst * 600:.2f} px from the current camera's orbits"
+    # the depths of some markers (the ω search's) are those rows of every marker's depths
+    tw, idx = est.buffer.times(), np.array([0, 2])
+    whole = est._depths(tw, 0.5, None)
+    assert isinstance(whole, np.ndarray)
+    np.testing.assert_array_equal(est._depths(tw, 0.5, idx), whole[idx])
 
 
 def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() -> None:
