@@ -216,11 +216,42 @@ class QPSolver:
         if x is None or x.shape != lb.shape or not np.isfinite(x).all():
             # An iterative backend may stall on an ill-conditioned H: solve the same box QP
             # exactly as a bounded least-squares problem before giving up.
-            x_exact = self._bounded_least_squares(H, g, bounds)
-            if x_exact is None:
-                return QPResult(bounds.rest_command(), QPStatus.FAILED, detail)
-            return QPResult(x_exact, QPStatus.SOLVED, f"{detail}; exact BVLS fallback")
+            return self._exact_fallback(H, g, bounds, detail)
         if (x < lb - self._tol).any() or (x > ub + self._tol).any():
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}: solution out of bounds")
-        return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)
+        x = bounds.clip(x)
+        if not _is_optimal(H, g, x, bounds, self._tol):
+            # A backend can stop far from the optimum on a badly scaled problem.
+            return self._exact_fallback(H, g, bounds, f"{detail}: not optimal")
+        return QPResult(x, QPStatus.SOLVED, detail)
+
+    def _exact_fallback(self, H: FloatArray, g: FloatArray, bounds: VelocityBounds,
+                        detail: str) -> QPResult:
+        """The bounded least-squares solution if it is optimal, else a failure (rest command).
+
+        BVLS stops on the relative change of its cost: where the unconstrained minimiser is
+        far outside tiny bounds (|g| ~ 1e11, bounds ~ 1e-5 rad/s) the cost is all constant and
+        it stopped with a coordinate at the wrong bound (a gradient of 6e10 pushing it out)."""
+        x = self._bounded_least_squares(H, g, bounds)
+        if x is None:
+            return QPResult(bounds.rest_command(), QPStatus.FAILED, detail)
+        if not _is_optimal(H, g, x, bounds, self._tol):
+            return QPResult(bounds.rest_command(), QPStatus.FAILED,
+                            f"{detail}; exact BVLS fallback not optimal")
+        return QPResult(x, QPStatus.SOLVED, f"{detail}; exact BVLS fallback")
+
+
+def _is_optimal(H: FloatArray, g: FloatArray, x: FloatArray, bounds: VelocityBounds,
+                tol: float) -> bool:
+    """Whether ``x`` (within the bounds) solves the box QP up to ``tol`` [rad/s]: a projected
+    gradient step ``x - (Hx + g) / λmax(H)`` moves it by at most ``tol``, or the KKT conditions
+    hold in gradient units (``Hx + g`` pushes only into bounds that x touches within ``tol``,
+    up to ``tol · max(1, |g|∞)``)."""
+    grad = H @ x + g
+    lam = float(np.linalg.eigvalsh(0.5 * (H + H.T))[-1])
+    if lam > 0 and float(np.max(np.abs(x - bounds.clip(x - grad / lam)))) <= tol:
+        return True
+    gtol = tol * max(1.0, float(np.max(np.abs(g))))
+    return bool(np.all(grad[x > bounds.lb + tol] <= gtol)
+                and np.all(grad[x < bounds.ub - tol] >= -gtol))

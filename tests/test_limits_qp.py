@@ -664,3 +664,28 @@ def test_task_cost_is_the_documented_quadratic() -> None:
         const = 0.5 * np.sum((lam * e) ** 2) + 0.5 * eps * qp_ @ qp_
         assert 0.5 * x @ H @ x + g @ x + const == pytest.approx(cost, rel=1e-12)
     assert math.isclose(float(np.max(np.abs(H - H.T))), 0.0)
+
+
+def test_a_fallback_that_is_not_optimal_fails_to_the_rest_command() -> None:
+    """Found by hypothesis (ProxQP found no solution): with |g| ~ 1e11 and bounds ~ 1e-5 rad/s
+    the bounded least-squares fallback stopped with a coordinate at the wrong bound (its
+    gradient of -5.6e10 pushing it up); that result fails the optimality check and the solve
+    fails to the rest command instead of returning it. The true optimum passes the check."""
+    H = np.array([[4289.08, 24.11, 2619.37, 597.37, -1698.66, -1826.61],
+                  [24.11, 691.08, -907.56, 789.02, 771.17, -42.53],
+                  [2619.37, -907.56, 4004.37, -2005.23, -16.68, -528.65],
+                  [597.37, 789.02, -2005.23, 4596.65, 62.68, -234.46],
+                  [-1698.66, 771.17, -16.68, 62.68, 7359.27, 2368.82],
+                  [-1826.61, -42.53, -528.65, -234.46, 2368.82, 1325.19]])
+    g = np.array([-2.105e11, -5.607e10, -3.402e10, -2.175e11, -4.763e10, 7.772e10])
+    ub = np.array([1.119e-5, 3.016e-5, 1.256e-6, 2.723e-6, 2.224e-4, 1.841e-4])
+    bounds = VelocityBounds(-ub, ub)
+    optimum = np.where(g < 0, ub, -ub)  # |Hx| <= 2 here: g alone decides every coordinate
+    assert armservo.qp._is_optimal(H, g, optimum, bounds, 1e-6)
+    bvls = QPSolver._bounded_least_squares(H, g, bounds)
+    assert bvls is not None and not armservo.qp._is_optimal(H, g, bvls, bounds, 1e-6)
+    res = QPSolver(6)._exact_fallback(H, g, bounds, "backend: no solution")
+    assert res.status is QPStatus.FAILED and "not optimal" in res.detail
+    np.testing.assert_array_equal(res.qdot, bounds.rest_command())
+    # a backend that solves it returns the optimum
+    np.testing.assert_allclose(QPSolver(6, "osqp").solve(H, g, bounds).qdot, optimum, atol=1e-9)
