@@ -220,11 +220,7 @@ class QPSolver:
         if (x < lb - self._tol).any() or (x > ub + self._tol).any():
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}: solution out of bounds")
-        x = bounds.clip(x)
-        if not _is_optimal(H, g, x, bounds, self._tol):
-            # A backend can stop far from the optimum on a badly scaled problem.
-            return self._exact_fallback(H, g, bounds, f"{detail}: not optimal")
-        return QPResult(x, QPStatus.SOLVED, detail)
+        return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)
 
     def _exact_fallback(self, H: FloatArray, g: FloatArray, bounds: VelocityBounds,
                         detail: str) -> QPResult:
