@@ -101,8 +101,14 @@ class VisualServo:
         dt: camera frame period [s]; the command is held for dt.
         mode: ``"continuous"`` (fit every frame on the ego-motion compensated window) or
             ``"stop_and_go"`` (the paper's Algorithm 1: come to rest, observe at least
-            ``observe_frames`` frames until the traces can be trusted, fit, move for
-            ``move_frames`` frames on that fit, repeat).
+            ``observe_frames`` frames until the traces can be trusted, fit, move on that fit
+            for ``move_frames`` frames, repeat).
+        observe_frames: stop-and-go: the fewest frames observed at rest per cycle.
+        move_frames: stop-and-go: frames moved on each fit's task, which is held fixed while
+            moving (the paper's "move the camera with t_c"). Default ``round(1/(λ dt))``:
+            holding the ``q̇`` that asks ``ė = -λe`` for 1/λ seconds cancels the error to first
+            order, where a longer move overshoots by ``λT - 1`` (30 frames at λ = 1.5 halved
+            the error per cycle, changing its sign) and a shorter one undershoots.
         solver: ``"osqp"`` or any installed qpsolvers backend name.
         gain: λ [1/s], the exponential decay rate asked of the error; or an
             :class:`~armservo.gain.AdaptiveGain`, λ as a function of ‖e‖∞ (high near the goal,
@@ -132,7 +138,7 @@ class VisualServo:
         *,
         mode: str = "continuous",
         observe_frames: int = 30,
-        move_frames: int = 30,
+        move_frames: int | None = None,
         gain: float | AdaptiveGain = 1.5,
         damping: float = 1e-6,
         posture_weight: float = 1.0,
@@ -164,11 +170,11 @@ class VisualServo:
             raise ValueError("damping, posture_weight and posture_gain must be >= 0")
         if mode not in ("continuous", "stop_and_go"):
             raise ValueError(f"mode must be 'continuous' or 'stop_and_go', got {mode!r}")
-        if int(observe_frames) < 1 or int(move_frames) < 1:
+        if int(observe_frames) < 1 or (move_frames is not None and int(move_frames) < 1):
             raise ValueError("observe_frames and move_frames must be >= 1")
         self.mode = mode
         self.observe_frames = int(observe_frames)
-        self.move_frames = int(move_frames)
+        self.move_frames = None if move_frames is None else int(move_frames)
         if mode == "stop_and_go" and isinstance(law, str) and keeps_traces(law):
             # The camera is still while observing: nothing to compensate.
             law_options.setdefault("compensate", False)
@@ -193,6 +199,7 @@ class VisualServo:
         self._phase = "observe"  # stop-and-go state: "observe" or "move"
         self._collected = -1  # frames collected at rest in this observe phase; -1: not at rest yet
         self._moved = 0
+        self._move_for = 0  # frames the current move lasts
         self._move_task: LawOutput | None = None
         self.law.reset()
 
@@ -297,7 +304,7 @@ class VisualServo:
         """The paper's Algorithm 1: the task to move on, or None while observing at rest."""
         if self._phase == "move":
             self._moved += 1
-            if self._moved <= self.move_frames and self._move_task is not None:
+            if self._moved <= self._move_for and self._move_task is not None:
                 return self._move_task
             self._phase, self._collected = "observe", -1
         at_rest = bool(np.all(self._qdot_prev == 0.0))
@@ -317,6 +324,11 @@ class VisualServo:
                 return None  # keep observing until the arc suffices
             return task
         self._phase, self._moved, self._move_task = "move", 1, task
+        if self.move_frames is not None:
+            self._move_for = self.move_frames
+        else:
+            gain = self.gain(task.error) if isinstance(self.gain, AdaptiveGain) else self.gain
+            self._move_for = max(1, round(1.0 / (gain * self.dt)))
         return task
 
     def _nullspace(self, J: FloatArray) -> FloatArray:

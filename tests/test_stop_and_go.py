@@ -1,0 +1,93 @@
+"""Stop-and-go (the paper's Algorithm 1): how long each move lasts and what one cycle achieves.
+
+A move holds the task of the fit made at rest. Under the linear model ``ė = -λe`` holding it for
+T seconds takes the error to ``(1 - λT) e``: T = 1/λ cancels it, a longer move overshoots. The
+cycle is measured with the classic law on a still target from a near start (noiseless), where
+the model is nearly exact and every cycle is one observation at rest and one move.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from armservo import Arm, VisualServo
+from armservo.gain import AdaptiveGain
+from armservo.scenario import Scenario, make_scenario
+from armservo.simulation import SimulationLog, simulate
+
+pytestmark = [
+    pytest.mark.filterwarnings('ignore:"polish" is deprecated:DeprecationWarning'),
+    pytest.mark.filterwarnings("ignore:The default value of raise_error:PendingDeprecationWarning"),
+]
+
+
+def near_scenario(arm: Arm, seed: int = 0) -> Scenario:
+    return make_scenario(arm, seed=seed, offset_m=(0.02, 0.04), offset_deg=(2.0, 5.0))
+
+
+def moves(log: SimulationLog) -> list[tuple[int, int]]:
+    """(first tick, length in ticks) of each move: each run of ``ok`` ticks."""
+    st = log.status
+    out, i = [], 0
+    while i < len(st):
+        if st[i] == "ok":
+            j = i
+            while j < len(st) and st[j] == "ok":
+                j += 1
+            out.append((i, j - i))
+            i = j
+        else:
+            i += 1
+    return out
+
+
+def run(sc: Scenario, duration: float = 8.0, **kw: object) -> SimulationLog:
+    servo = VisualServo(sc.arm, sc.camera, sc.desired_pixels, depth=sc.standoff, law="classic",
+                        mode="stop_and_go", **kw)  # type: ignore[arg-type]
+    return simulate(servo, sc.world(), sc.q_start, duration)
+
+
+@pytest.mark.parametrize("gain, frames", [(1.5, 20), (3.0, 10), (0.7, 43)])
+def test_a_move_lasts_one_over_the_gain_by_default(panda: Arm, gain: float, frames: int) -> None:
+    log = run(near_scenario(panda), duration=12.0, gain=gain)
+    lengths = [n for _, n in moves(log)]
+    assert len(lengths) >= 2
+    assert set(lengths[:-1]) == {frames}  # (the last one may be cut by the end of the run)
+    assert "observing" in log.status
+
+
+def test_an_explicit_move_length_is_kept(panda: Arm) -> None:
+    log = run(near_scenario(panda), move_frames=7)
+    assert {n for _, n in moves(log)[:-1]} == {7}
+
+
+def test_with_an_adaptive_gain_the_move_lasts_one_over_the_gain_at_the_fit(panda: Arm) -> None:
+    gain = AdaptiveGain()
+    log = run(near_scenario(panda), duration=10.0, gain=gain)
+    for first, n in moves(log)[:-1]:
+        lam = gain(log.outputs[first].error)
+        assert n == max(1, round(30.0 / lam))
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5"])
+@pytest.mark.parametrize("seed", [0, 2])
+def test_one_cycle_cancels_most_of_the_error(robot: str, seed: int,
+                                             request: pytest.FixtureRequest) -> None:
+    """The default move takes the image error to ~2 % of what the fit at rest saw (measured
+    1.5-2.4 %); 30 frames at λ = 1.5 (the former default) leave half of it, overshot."""
+    sc = near_scenario(request.getfixturevalue(robot), seed)
+    for kw, low, high in (({}, 0.0, 0.05), ({"move_frames": 30}, 0.4, 0.6)):
+        log = run(sc, **kw)
+        firsts = [first for first, _ in moves(log)]
+        e0, e1 = log.image_error_px[firsts[0]], log.image_error_px[firsts[1]]
+        assert e0 > 10.0  # a start the loop must correct
+        assert low <= e1 / e0 <= high, (kw, e0, e1)
+        assert np.all(np.isfinite(log.qdot))
+
+
+def test_move_frames_must_be_positive(panda: Arm) -> None:
+    sc = near_scenario(panda)
+    with pytest.raises(ValueError, match="move_frames"):
+        VisualServo(sc.arm, sc.camera, sc.desired_pixels, law="classic", mode="stop_and_go",
+                    move_frames=0)
