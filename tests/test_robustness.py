@@ -4,7 +4,8 @@ Two parts:
 
 - open loop, property based (hypothesis): random sequences of timestamps (increasing, repeated,
   backwards, NaN/inf, jumps), pixels (in-image, NaN rows, inf, ±1e300, mixed, float32/int/list)
-  and joint positions (integrated from the commands, with a little jitter, sometimes NaN). Every
+  and joint positions (integrated from the commands, with a little jitter, sometimes NaN), fed
+  to the phase law in both modes and to the paper's law, each cold or warm. Every
   command must be finite, inside the bounds ``servo.bounds(q)`` announced just before the step,
   within the velocity and acceleration limits, and keep the arm inside its position limits once
   held; every status must match the kind of bad data fed. API misuse (wrong shapes, non-numeric
@@ -129,40 +130,46 @@ def check_output(out: ServoOutput, servo: VisualServo, k: int) -> None:
 
 
 @cache
-def warmed_servo(law: str, frames: int = 300) -> tuple[VisualServo, FloatArray, float]:
-    """A servo run closed loop on clean frames until its law servoes: (servo, q, last t)."""
+def warmed_servo(law: str, mode: str = "continuous", frames: int = 300
+                 ) -> tuple[VisualServo, FloatArray, float]:
+    """A servo run closed loop on clean frames until its law servoes: (servo, q, last t); in
+    stop-and-go, on the last tick but one of its first move (after 0.75 rev observed at rest),
+    so that short frame sequences see the move end and the arm brake to observe."""
     sc = scene()
-    servo, world = sc.servo(law=law), sc.world(noise_px=0.5, seed=0)
+    servo, world = sc.servo(law=law, mode=mode), sc.world(noise_px=0.5, seed=0)
     q, t = sc.q_start.copy(), 0.0
     for i in range(frames):
         t = i * servo.dt
         out = servo.step(t, q, world.observe(t, q))
         q = q + out.qdot * servo.dt
-        if out.status is ServoStatus.OK and i > 150:
+        if out.status is ServoStatus.OK and (servo._move_for - servo._moved == 1 if
+                                             mode == "stop_and_go" else i > 150):
             break
     assert out.status is ServoStatus.OK, out.law_status
     return servo, q, t
 
 
-@pytest.mark.parametrize("law", ["phase", "paper"])
+@pytest.mark.parametrize("law, mode", [("phase", "continuous"), ("paper", "continuous"),
+                                       ("phase", "stop_and_go")])
 @settings(max_examples=100, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow],
           phases=(Phase.explicit, Phase.reuse, Phase.generate, Phase.shrink))
 @given(frames=st.lists(FRAME, min_size=1, max_size=60), warm=st.booleans(),
        q_offset=hnp.arrays(np.float64, 7, elements=st.floats(-0.15, 0.15)))
 def test_random_frame_sequences_give_statuses_and_admissible_commands(
-        law: str, frames: list[tuple[Any, ...]], warm: bool, q_offset: FloatArray) -> None:
-    """Cold (fresh servo) or warm (servoing on trusted traces when the bad data starts)."""
+        law: str, mode: str, frames: list[tuple[Any, ...]], warm: bool, q_offset: FloatArray) -> None:
+    """Cold (fresh servo) or warm (servoing on trusted traces when the bad data starts; in
+    stop-and-go, moving on its first fit, which it holds whatever the frames show)."""
     sc = scene()
     arm, cam = sc.arm, sc.camera
     world = sc.world(noise_px=0.5, seed=1)
     if warm:
-        base, q_true, t_last_drawn = warmed_servo(law)
+        base, q_true, t_last_drawn = warmed_servo(law, mode)
         base.qp._osqp = None  # the OSQP workspace cannot be copied; it is rebuilt on the next solve
         servo = copy.deepcopy(base)
         t_accepted = t_last_drawn
         q_good = servo._q_prev.copy() if servo._q_prev is not None else None  # last accepted joints
     else:
-        servo = sc.servo(law=law)
+        servo = sc.servo(law=law, mode=mode)
         q_true = np.clip(sc.q_start + q_offset, arm.q_min + 0.05, arm.q_max - 0.05)
         t_last_drawn, t_accepted, q_good = 0.0, -math.inf, None
     k, dt = servo.k, servo.dt
@@ -218,9 +225,14 @@ def test_random_frame_sequences_give_statuses_and_admissible_commands(
             assert out.law_status is LawStatus.NOT_RUN
         else:
             t_accepted, q_good = t, q_in.copy()
-            assert out.status in (ServoStatus.OK, ServoStatus.STILL_TARGET, ServoStatus.HOLD), out.qp_detail
+            allowed = {ServoStatus.OK, ServoStatus.STILL_TARGET, ServoStatus.HOLD}
+            if mode == "stop_and_go":
+                allowed.add(ServoStatus.OBSERVING)
+            assert out.status in allowed, out.qp_detail
             if out.status is ServoStatus.HOLD:
                 assert out.law_status not in (LawStatus.OK, LawStatus.STILL_TARGET, LawStatus.NOT_RUN)
+                np.testing.assert_array_equal(qd, np.clip(0.0, lb, ub))
+            elif out.status is ServoStatus.OBSERVING:  # at rest or braking toward it
                 np.testing.assert_array_equal(qd, np.clip(0.0, lb, ub))
             else:
                 assert out.error.size > 0
