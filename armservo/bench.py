@@ -336,8 +336,9 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             for the classic law, which loses a spinning target and would time steps that hold
             still instead of servoing. The regimes' times are then those at 1 rad/s. The
             classic law also starts nearer (5-10 cm, 5-15° from the desired view, instead of
-            15-25 cm, 20-45°): from the far start it loses the UR5's markers within 1.4 s even
-            on a still target (up to 1 m/s of camera speed, near the wrist singularity).
+            15-25 cm, 20-45°): from the far start, without the servo's camera speed limit, it
+            lost the UR5's markers within 1.4 s even on a still target (up to 1 m/s of camera
+            speed, near the wrist singularity).
         pink: the reference to interleave with the timed steps (warmed up by the caller).
 
     Raises:

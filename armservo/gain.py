@@ -4,10 +4,11 @@ A constant λ asks for a camera twist proportional to the error: from far, with 
 estimate wrong, that is a fast motion the linearised task does not describe. Measured: the
 classic law on a still target, from the UR5's far start (25 cm and 27° from the goal, the
 target at 0.6-0.76 m against the assumed 0.4 m, next to a wrist singularity), reached 1 m/s at
-λ = 1.5/s and lost the markers within 1.4 s. A gain that is high near the goal and low far from
-it keeps the final convergence rate and starts gently, at the price of a slower approach from
-the starts the constant gain survives (measured on the classic law from other far starts: 5-7 s
-instead of 3 s to 1 px):
+λ = 1.5/s and lost the markers within 1.4 s (with ``VisualServo(max_camera_speed=None)``; the
+servo's default limit of 0.3 m/s saves that start with the constant gain too). A gain that is
+high near the goal and low far from it keeps the final convergence rate and starts gently, at
+the price of a slower approach from the starts the constant gain survives (measured on the
+classic law from other far starts: 5-7 s instead of 3 s to 1 px):
 
     λ(x) = λ∞ + (λ₀ - λ∞) · exp(-λ'₀ x / (λ₀ - λ∞)),    x = ‖e‖∞
 

@@ -160,11 +160,11 @@ class QPSolver:
             return None, status
         return np.asarray(res.x, dtype=float), status
 
-    def _solve_box(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
-                   ) -> tuple[FloatArray | None, str]:
+    def _solve_box(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray,
+                   unconstrained: FloatArray | None = None) -> tuple[FloatArray | None, str]:
         """The box QP's solution (None if the backend found none) and a status text."""
         if self.interior:
-            x = spd_solve(H, -g)
+            x = spd_solve(H, -g) if unconstrained is None else unconstrained
             # (NaN fails both comparisons: such an x goes to the backend)
             if x is not None and (x >= lb).all() and (x <= ub).all():
                 return x, INTERIOR
@@ -198,8 +198,12 @@ class QPSolver:
             return None
         return bounds.clip(x) if np.all(np.isfinite(x)) else None
 
-    def solve(self, H: ArrayLike, g: ArrayLike, bounds: VelocityBounds) -> QPResult:
-        """Solve ``min ½xᵀHx + gᵀx, lb <= x <= ub``; never returns NaN or an out-of-bound x."""
+    def solve(self, H: ArrayLike, g: ArrayLike, bounds: VelocityBounds, *,
+              unconstrained: FloatArray | None = None) -> QPResult:
+        """Solve ``min ½xᵀHx + gᵀx, lb <= x <= ub``; never returns NaN or an out-of-bound x.
+
+        ``unconstrained``: the minimiser ``-H⁻¹g`` if the caller has computed it already (the
+        interior test then skips its Cholesky solve); None: computed here when needed."""
         H = np.asarray(H, dtype=float)
         g = np.asarray(g, dtype=float)
         lb, ub = bounds.lb, bounds.ub
@@ -207,7 +211,7 @@ class QPSolver:
         if not (np.isfinite(H).all() and np.isfinite(g).all()):
             return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")
         try:
-            x, detail = self._solve_box(H, g, lb, ub)
+            x, detail = self._solve_box(H, g, lb, ub, unconstrained)
         except Exception as exc:  # a backend error must not crash the control loop
             self._osqp = None  # rebuild the workspace next tick
             return QPResult(bounds.rest_command(), QPStatus.FAILED, f"{type(exc).__name__}: {exc}")

@@ -8,7 +8,8 @@ It composes the law's interaction matrix with the camera Jacobian, ``J = L J_c(q
 
 (DESIGN §5), where the bounds come from :mod:`armservo.limits` and the posture term, weighted
 through the task's null space ``N`` (``½ε‖N(q̇ - q̇_posture)‖²``), pulls the redundant motion
-toward the home posture without slowing or biasing the task.
+toward the home posture without slowing or biasing the task. A tick whose camera twist would
+exceed ``max_camera_speed`` (or ``max_camera_rate``) is solved with λ scaled down to meet it.
 Whenever it cannot act (too few markers, untrustworthy traces, a failed QP, bad data) it returns
 the admissible command closest to zero: the arm decelerates to rest within its limits.
 """
@@ -23,7 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armservo._linalg import sym_eig
+from armservo._linalg import spd_solve, sym_eig
 from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
@@ -72,6 +73,9 @@ class ServoOutput:
         features_px: (k, 2) the points the law servoes on [px] (NaN where none).
         qp_detail: the QP backend's status text ("" when no QP was solved).
         info: law diagnostics.
+        speed_scale: the fraction of the gain λ (and of the posture pull) used this tick, in
+            (0, 1]: below 1 when the camera speed limits bound (``VisualServo(
+            max_camera_speed=...)``).
     """
 
     t: float
@@ -85,6 +89,7 @@ class ServoOutput:
     features_px: FloatArray
     qp_detail: str = ""
     info: dict[str, Any] = field(default_factory=dict)
+    speed_scale: float = 1.0
 
 
 class VisualServo:
@@ -119,6 +124,18 @@ class VisualServo:
         posture_gain: rate of that pull [1/s].
         position_margin: kept from the joint position limits [rad].
         velocity_scale: fraction of the joint velocity limits the servo may use.
+        max_camera_speed: the most linear camera speed [m/s] the task may ask for, or None.
+            When the QP's unconstrained minimiser (the task without the joint bounds) would
+            move the camera faster, the QP's linear term, λ and the posture pull, is scaled
+            down for that tick (``ServoOutput.speed_scale``), which scales that minimiser to
+            this speed exactly, and the QP is solved with it within the bounds: the same
+            image-space direction, slower. (The bounds may hold the camera faster for a few
+            ticks while the arm decelerates within its acceleration limits.) It
+            bounds how far the camera moves within a window of traces, which the ego-motion
+            compensation re-projects with an estimated depth: uncapped, far starts (25 cm,
+            27° off) first moved the UR5's camera at 0.5-1 m/s, and a window compensated
+            across half a metre of motion sent the ω estimate from 1.0 to 0.6 rad/s.
+        max_camera_rate: the same for the camera's angular speed [rad/s], or None.
         law_options: passed to the law's constructor.
 
     Raises:
@@ -145,6 +162,8 @@ class VisualServo:
         posture_gain: float = 1.0,
         position_margin: float = 0.02,
         velocity_scale: float = 1.0,
+        max_camera_speed: float | None = 0.3,
+        max_camera_rate: float | None = None,
         **law_options: Any,
     ) -> None:
         if not isinstance(arm, Arm):
@@ -183,6 +202,11 @@ class VisualServo:
         self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,
                                   position_margin=position_margin, velocity_scale=velocity_scale)
         self.qp = QPSolver(arm.nv, solver)
+        self.max_camera_speed = None if max_camera_speed is None \
+            else positive(max_camera_speed, "max_camera_speed")
+        self.max_camera_rate = None if max_camera_rate is None \
+            else positive(max_camera_rate, "max_camera_rate")
+        self._capped = self.max_camera_speed is not None or self.max_camera_rate is not None
         # pixel <-> normalised conversion of Camera.to_normalized / to_pixels, without
         # re-validating arrays this class has already checked
         self._cxy = np.array([camera.cx, camera.cy])
@@ -233,7 +257,7 @@ class VisualServo:
 
     def _finish(self, t: float, q: FloatArray | None, qdot: FloatArray, status: ServoStatus,
                 law: LawOutput | None, n_visible: int, detail: str = "",
-                Jc: FloatArray | None = None) -> ServoOutput:
+                Jc: FloatArray | None = None, speed_scale: float = 1.0) -> ServoOutput:
         self._qdot_prev = qdot
         if Jc is None and q is not None:
             Jc = self.arm.camera_jacobian(q)
@@ -246,7 +270,7 @@ class VisualServo:
         sq = sq[np.isfinite(sq)]  # markers with a known residual
         img_err = math.sqrt(float(sq.sum()) / sq.size) if sq.size else math.nan  # RMS
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
-                           law.features * self._fxy + self._cxy, detail, law.info)
+                           law.features * self._fxy + self._cxy, detail, law.info, speed_scale)
 
     def step(self, t: float, q: ArrayLike, pixels: ArrayLike) -> ServoOutput:
         """One camera frame.
@@ -293,12 +317,33 @@ class VisualServo:
         gain = self.gain(law.error) if isinstance(self.gain, AdaptiveGain) else self.gain
         H, g = task_cost(J, law.error, gain, self.damping, self.posture_weight,
                          self.posture_gain * (self.arm.q_home - q_arr), self._nullspace(J))
-        res = self.qp.solve(H, g, bounds)
+        # The speed the task asks for is that of the unconstrained minimiser (the QP's answer
+        # when no bound is active): an acceleration-bounded answer would hide it.
+        free = spd_solve(H, -g) if self._capped else None
+        scale = 1.0 if free is None else self._speed_scale(Jc @ free)
+        if free is not None and scale < 1.0:
+            # Slow the task (and the posture pull with it) rather than clip the command: the
+            # same image-space direction, at a speed the compensation can follow, solved
+            # within the joint bounds. Scaling g scales the minimiser exactly.
+            g, free = scale * g, scale * free
+        res = self.qp.solve(H, g, bounds, unconstrained=free)
         if res.status is not QPStatus.SOLVED:
             return self._finish(t, q_arr, res.qdot, ServoStatus.QP_FAILED, law, n_visible,
-                                res.detail, Jc=Jc)
+                                res.detail, Jc=Jc, speed_scale=scale)
         status = ServoStatus.STILL_TARGET if law.status is LawStatus.STILL_TARGET else ServoStatus.OK
-        return self._finish(t, q_arr, res.qdot, status, law, n_visible, res.detail, Jc=Jc)
+        return self._finish(t, q_arr, res.qdot, status, law, n_visible, res.detail, Jc=Jc,
+                            speed_scale=scale)
+
+    def _speed_scale(self, twist: FloatArray) -> float:
+        """The factor in (0, 1] that brings the camera twist (6,) [m/s, rad/s] within
+        ``max_camera_speed`` and ``max_camera_rate`` (1: within them already)."""
+        scale = 1.0
+        for cap, part in ((self.max_camera_speed, twist[:3]), (self.max_camera_rate, twist[3:])):
+            if cap is not None:
+                norm = math.sqrt(float(part @ part))
+                if norm > cap:
+                    scale = min(scale, cap / norm)
+        return scale
 
     def _stop_and_go_task(self, inp: LawInput) -> LawOutput | None:
         """The paper's Algorithm 1: the task to move on, or None while observing at rest."""

@@ -121,7 +121,7 @@ def test_classic_law_is_the_floor_without_traces() -> None:
     reaches and holds the desired view on both robots, and has no target of its own (only the
     floor of the others)."""
     assert not BenchCase(law="classic").traces and BenchCase(law="paper").traces
-    for robot in ("panda", "ur5"):  # (from the far start it lost the UR5's markers)
+    for robot in ("panda", "ur5"):  # (from the far start, uncapped, it lost the UR5's markers)
         floor = BenchCase(robot, markers=4, solver="daqp", regime="goal", law="classic")
         res = run_case(floor, ticks=20)
         assert res.held and sum(res.qp_detail.values()) == 20 and res.qp_failed == 0

@@ -48,12 +48,14 @@ def test_bad_parameters_raise_naming_them(kw: dict[str, Any], name: str) -> None
         AdaptiveGain(**kw)
 
 
-def _classic_from_the_far_ur5_start(gain: float | AdaptiveGain) -> tuple[int, float]:
+def _classic_from_the_far_ur5_start(gain: float | AdaptiveGain,
+                                    max_camera_speed: float | None = None) -> tuple[int, float]:
     """(markers seen, image error [px]) after 30 s of the classic law on a still target, from
-    the UR5's seed-1 far start (25 cm and 27° off, next to a wrist singularity)."""
+    the UR5's seed-1 far start (25 cm and 27° off, next to a wrist singularity), without the
+    servo's camera speed limit unless given."""
     sc = make_scenario("ur5", target=grid_target(4), rate=0.0, standoff=0.4, seed=1,
                        offset_m=(0.15, 0.25), offset_deg=(20, 45))
-    servo: VisualServo = sc.servo(law="classic", gain=gain)
+    servo: VisualServo = sc.servo(law="classic", gain=gain, max_camera_speed=max_camera_speed)
     world = sc.world(noise_px=0.5, seed=0)
     q = sc.q_start.copy()
     out = None
@@ -69,6 +71,9 @@ def test_adaptive_gain_survives_the_far_start_the_constant_one_does_not() -> Non
     seen, _ = _classic_from_the_far_ur5_start(1.5)
     assert seen == 0  # the constant gain's first moves (up to 1 m/s) lost every marker
     seen, err = _classic_from_the_far_ur5_start(AdaptiveGain())
+    assert seen == 4 and err < 1.0
+    # the servo's default camera speed limit (0.3 m/s) saves the constant gain too
+    seen, err = _classic_from_the_far_ur5_start(1.5, max_camera_speed=0.3)
     assert seen == 4 and err < 1.0
 
 

@@ -457,6 +457,27 @@ def test_interior_minimiser_skips_the_backend(solver: str, monkeypatch: pytest.M
     assert res.qdot[1] == pytest.approx(tight.ub[1], abs=1e-7)  # the bound binds
 
 
+def test_a_given_unconstrained_minimiser_skips_the_cholesky(monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """``solve(..., unconstrained=x)`` uses the caller's ``-H⁻¹g`` for the interior test (the
+    servo has it from its speed check) and gives what computing it gives, inside the box and
+    out of it."""
+    H = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]])
+    g = np.array([1.0, -2.0, 0.5])
+    x_star = np.linalg.solve(H, -g)
+    wide = VelocityBounds(x_star - 0.1, x_star + 0.1)
+    tight = VelocityBounds(x_star - np.array([0.1, 1.0, 0.1]), x_star + np.array([0.1, -0.5, 0.1]))
+    expected = [QPSolver(3).solve(H, g, b) for b in (wide, tight)]
+    monkeypatch.setattr(armservo.qp, "spd_solve", _raise)
+    s = QPSolver(3)
+    for b, exp in zip((wide, tight), expected, strict=True):
+        res = s.solve(H, g, b, unconstrained=x_star)
+        assert res.status is exp.status is QPStatus.SOLVED and res.detail == exp.detail
+        np.testing.assert_allclose(res.qdot, exp.qdot, atol=1e-6)
+    with pytest.raises(RuntimeError):  # (without it, the Cholesky runs: here, patched to raise)
+        s._solve_box(H, g, wide.lb, wide.ub)
+
+
 def test_interior_shortcut_leaves_non_convex_problems_to_the_backend() -> None:
     """A singular or indefinite H has no unique unconstrained minimiser: never 'interior'."""
     box = VelocityBounds(-np.ones(2), np.ones(2))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from armservo.laws import LawStatus
-from armservo.metrics import Metrics, pose_error_modulo_spin
+from armservo.metrics import Metrics
 from armservo.scenario import Scenario, make_scenario
 from armservo.servo import ServoStatus
 from armservo.simulation import SimulationLog
@@ -77,19 +77,20 @@ def test_phase_stop_and_go_reaches_the_desired_pose_observing_at_rest(axis: str)
 
 @pytest.mark.parametrize("axis", list(AXES))
 def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
+    """Classic IBVS chases the moving points (DESIGN §4): a proportional law behind points moving
+    at a steady rate lags them, so the image error stays tens of pixels and the arm never comes
+    to rest. (The pose modulo spin may still end near the desired one: within the camera speed
+    limit the chase about x co-rotates with the target, 2.4 mm from it modulo spin while the
+    joints move at up to 2.3 rad/s; uncapped it stayed 3-31 cm off.)"""
     log, m = run("panda", axis, "classic")
     assert_safe(log, m)
-    # chasing the moving points: the camera keeps moving fast in the last revolution, far from
-    # the desired pose. (It passes near it now and then: the final error alone is a snapshot
-    # of a chase, 3-31 cm, that round-off changes.)
-    assert m.max_camera_speed_window > 0.05
-    assert math.isnan(m.convergence_time_s)
-    sc = scenario("panda", axis, RATE)
-    dtr, _, _ = pose_error_modulo_spin(log.camera_poses, sc.desired_pose, sc.target.center,
-                                       sc.target.axis)
     last_rev = log.t >= log.t[-1] - REV
-    print(f"median pose error over the last revolution: {np.median(dtr[last_rev]) * 1e3:.0f} mm")
-    assert np.median(dtr[last_rev]) > 0.05
+    lag = np.nanmedian(log.image_error_px[last_rev])
+    print(f"median image error over the last revolution: {lag:.1f} px")
+    assert lag > 5.0
+    assert m.max_camera_speed_window > 0.05 and m.max_qdot_window > 0.1
+    _, mp = run("panda", axis, "phase")  # the phase law, on the same run, settles
+    assert mp.max_qdot_window < 0.01
 
 
 def test_classic_converges_on_a_still_satellite() -> None:
