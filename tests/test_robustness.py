@@ -532,13 +532,13 @@ def test_injected_qp_failure_decelerates_to_rest(monkeypatch: pytest.MonkeyPatch
     clock = {"t": 0.0}
     original = QPSolver._solve_box
 
-    def solve(self: QPSolver, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
-              ) -> tuple[FloatArray | None, str]:
+    def solve(self: QPSolver, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray,
+              unconstrained: FloatArray | None = None) -> tuple[FloatArray | None, str]:
         if window[0] <= clock["t"] < window[1]:
             if failure == "raise":
                 raise RuntimeError("injected")
             return ub + 1.0, "injected"
-        return original(self, H, g, lb, ub)
+        return original(self, H, g, lb, ub, unconstrained)
 
     monkeypatch.setattr(QPSolver, "_solve_box", solve)
 
@@ -564,7 +564,8 @@ def test_non_finite_backend_solution_is_rescued_within_bounds(monkeypatch: pytes
     """Characterised: a NaN from OSQP is not a failure; the exact BVLS fallback takes over."""
     sc = scene()
     monkeypatch.setattr(QPSolver, "_solve_box",
-                        lambda self, H, g, lb, ub: (np.full_like(lb, np.nan), "injected nan"))
+                        lambda self, H, g, lb, ub, unconstrained=None: (np.full_like(lb, np.nan),
+                                                                        "injected nan"))
     log, m = _simulate(sc.q_start, 8.0)
     assert_safe(m)
     ok = [o for o in log.outputs if o.status is ServoStatus.OK]

@@ -120,13 +120,20 @@ def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: s
     """The stated intent of the paper: each desired point ends on its marker's ellipse (image
     residual well under a pixel), but 4 markers give 4 constraints for 6 DoF: the camera stops
     somewhere on a 2-D family of poses, which one depends on the run (it may or may not be the
-    desired pose, so the pose error is reported, not asserted)."""
-    log, m = run("panda", axis, "on_ellipse")
-    assert_safe(log, m)
-    assert m.image_error_px < 0.5
-    assert m.max_qdot_window < 0.01  # it does come to rest
-    final = log.outputs[-1]
-    assert final.status is ServoStatus.OK and final.error.shape == (4,), "one row per marker"
+    desired pose, so the pose error is reported, not asserted). Nor does every run stop: one of
+    16 (about y, noise seed 0, with OpenBLAS's SkylakeX kernels; not with its Haswell ones) ended
+    in a limit cycle, 7 px off and moving at 0.4 rad/s, as on_ellipse runs of the sweep do
+    (``moving``). So three noise seeds, of which at least two must come to rest."""
+    at_rest = 0
+    for seed in (0, 1, 2):
+        log, m = run("panda", axis, "on_ellipse") if seed == 0 else \
+            scenario("panda", axis).run(EIGHT_REVS, noise_px=0.5, seed=seed, law="on_ellipse")
+        print(f"\nnoise seed {seed}: {m.summary()}")
+        assert_safe(log, m)
+        final = log.outputs[-1]
+        assert final.status is ServoStatus.OK and final.error.shape == (4,), "one row per marker"
+        at_rest += m.image_error_px < 0.5 and m.max_qdot_window < 0.01
+    assert at_rest >= 2
 
 
 @pytest.mark.parametrize("axis", ["z", "x"])
