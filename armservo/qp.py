@@ -224,6 +224,15 @@ class QPSolver:
         if (x < lb - self._tol).any() or (x > ub + self._tol).any():
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}: solution out of bounds")
+        if self.solver != "osqp":
+            # One projected-gradient step, 1/trace(H) <= 1/λmax (H is positive semi-definite
+            # here, as task_cost makes it; the step is skipped otherwise): it cannot raise the cost, and
+            # it puts a coordinate that an iterative backend left just off an active bound onto
+            # it (ProxQP: 1.04e-6 rad/s off, with g/H ~ 2e9). (OSQP's answers are left as they
+            # are: every closed-loop figure published was run on them.)
+            trace = float(np.trace(H))
+            if trace > 0:
+                x = x - (H @ x + g) / trace
         return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)
 
     def _exact_fallback(self, H: FloatArray, g: FloatArray, bounds: VelocityBounds,

@@ -457,6 +457,26 @@ def test_interior_minimiser_skips_the_backend(solver: str, monkeypatch: pytest.M
     assert res.qdot[1] == pytest.approx(tight.ub[1], abs=1e-7)  # the bound binds
 
 
+@pytest.mark.parametrize("solver", [s for s in SOLVERS if s != "osqp"])
+def test_a_backend_answer_just_off_an_active_bound_is_put_on_it(
+        solver: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Found by hypothesis (on OpenBLAS's SkylakeX kernels): ProxQP answered x 1.04e-6 rad/s
+    above a lower bound that a gradient of 2.5e6 pushes it onto, more than the 1e-6 an optimum
+    may be off. One projected-gradient step on the backends' answers puts it there; an answer
+    that is optimal already stays as it is."""
+    H, g = np.array([[0.00110948]]), np.array([2490950.40377219])
+    box = VelocityBounds(np.array([-0.11666844]), np.array([0.0]))
+    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", lambda *a, **k: box.lb + 1.04e-6)
+    res = QPSolver(1, solver, interior=False).solve(H, g, box)
+    assert res.status is QPStatus.SOLVED and res.qdot[0] == box.lb[0]
+    H2 = np.array([[2.0, 0.5], [0.5, 1.0]])
+    x_star = np.linalg.solve(H2, -np.array([1.0, -2.0]))
+    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", lambda *a, **k: x_star.copy())
+    res = QPSolver(2, solver, interior=False).solve(H2, np.array([1.0, -2.0]),
+                                                    VelocityBounds(x_star - 1, x_star + 1))
+    np.testing.assert_allclose(res.qdot, x_star, rtol=1e-15, atol=1e-15)
+
+
 def test_a_given_unconstrained_minimiser_skips_the_cholesky(monkeypatch: pytest.MonkeyPatch
                                                             ) -> None:
     """``solve(..., unconstrained=x)`` uses the caller's ``-H⁻¹g`` for the interior test (the
