@@ -225,11 +225,11 @@ class QPSolver:
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}: solution out of bounds")
         if self.solver != "osqp":
-            # One projected-gradient step, 1/trace(H) <= 1/λmax (H is positive semi-definite
-            # here, as task_cost makes it; the step is skipped otherwise): it cannot raise the cost, and
-            # it puts a coordinate that an iterative backend left just off an active bound onto
-            # it (ProxQP: 1.04e-6 rad/s off, with g/H ~ 2e9). (OSQP's answers are left as they
-            # are: every closed-loop figure published was run on them.)
+            # One projected-gradient step of 1/trace(H) <= 1/λmax (H positive semi-definite, as
+            # task_cost makes it): it cannot raise the cost, and it puts a coordinate that an
+            # iterative backend left just off an active bound onto it (ProxQP: 1.04e-6 rad/s
+            # off, with g/H ~ 2e9). OSQP's answers are left as they are: every closed-loop
+            # figure published was run on them.
             trace = float(np.trace(H))
             if trace > 0:
                 x = x - (H @ x + g) / trace
