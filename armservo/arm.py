@@ -235,8 +235,9 @@ class Arm:
         # updateFramePlacement needs; computeFrameJacobian alone leaves oMi stale.
         pin.computeJointJacobians(self.model, self.data, qv)
         pose = pin.updateFramePlacement(self.model, self.data, self.camera_frame_id)
+        # (a new array: eigenpy copies the returned matrix)
         J = pin.getFrameJacobian(self.model, self.data, self.camera_frame_id, pin.LOCAL)
-        return pin.SE3(pose), np.array(J)
+        return pin.SE3(pose), J
 
     def integrate(self, q: ArrayLike, qdot: ArrayLike, dt: float) -> FloatArray:
         """Joint positions after holding velocity ``qdot`` [rad/s] for ``dt`` [s]."""

@@ -714,13 +714,18 @@ def trajectory_point(model: AnyModel, params: FloatArray, phase: float
     """Position and tangent (k, 2) at one phase [rad]: :func:`trajectory_points` for m = 1,
     with a third of its array operations (the phase law refines τ* with it every frame)."""
     c, s = math.cos(phase), math.sin(phase)
+    k, rows = params.shape[0], params.shape[1]
+    # One (k·rows, 3) @ (3, 2) product instead of k stacked ones (the same bits, at a third of
+    # the time with 64 markers).
     if model == "projective":
         # columns: u(φ) = [cos, sin, 1] and u'(φ) = [-sin, cos, 0]
-        PU = params @ np.array([[c, -s], [s, c], [1.0, 0.0]])  # (k, 3, 2)
+        PU = (params.reshape(k * rows, 3) @ np.array([[c, -s], [s, c], [1.0, 0.0]])
+              ).reshape(k, rows, 2)
         w = PU[:, 2, 0:1]
         x = PU[:, :2, 0] / w
         return x, (PU[:, :2, 1] - x * PU[:, 2, 1:2]) / w
-    PU = params @ np.array([[1.0, 0.0], [c, -s], [s, c]])  # (k, 2, 2): [1, cos, sin] and d/dφ
+    # columns: [1, cos, sin] and d/dφ
+    PU = (params.reshape(k * rows, 3) @ np.array([[1.0, 0.0], [c, -s], [s, c]])).reshape(k, rows, 2)
     return PU[:, :, 0], PU[:, :, 1]
 
 

@@ -27,19 +27,24 @@ def point_interaction(xy: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
     """
     p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     x, y = p[:, 0], p[:, 1]
-    inv_z = 1.0 / np.broadcast_to(np.asarray(depth, dtype=np.float64), x.shape)
     k = p.shape[0]
+    z = np.asarray(depth, dtype=np.float64)
+    inv_z = 1.0 / (np.broadcast_to(z, x.shape) if z.ndim else np.full(k, z))
     xy_ = x * y
-    L = np.empty((k, 2, 6))
-    Lx, Ly = L[:, 0], L[:, 1]
-    Lx[:, 0] = Ly[:, 1] = -inv_z
-    Lx[:, 1] = Ly[:, 0] = 0.0
-    Lx[:, 2] = x * inv_z
-    Ly[:, 2] = y * inv_z
-    Lx[:, 3] = xy_
-    Ly[:, 3] = 1.0 + y * y
-    Lx[:, 4] = -(1.0 + x * x)
-    Ly[:, 4] = -xy_
-    Lx[:, 5] = y
-    Ly[:, 5] = -x
-    return L.reshape(2 * k, 6)
+    # The 12 entries of each marker's two rows as contiguous rows of C, transposed at the end:
+    # at this size numpy's per-call cost is the whole cost, and strided writes into (k, 2, 6)
+    # cost more per call than contiguous ones.
+    C = np.empty((12, k))
+    np.negative(inv_z, out=C[0])
+    C[1] = 0.0
+    np.multiply(x, inv_z, out=C[2])
+    C[3] = xy_
+    C[4] = -(1.0 + x * x)
+    C[5] = y
+    C[6] = 0.0
+    C[7] = C[0]
+    np.multiply(y, inv_z, out=C[8])
+    C[9] = 1.0 + y * y
+    np.negative(xy_, out=C[10])
+    np.negative(x, out=C[11])
+    return C.T.reshape(2 * k, 6)

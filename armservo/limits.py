@@ -88,14 +88,18 @@ class JointLimits:
         self.gain = float(position_gain)
         self._hi = self.q_max - self.margin  # the limits the margin leaves [rad]
         self._lo = self.q_min + self.margin
+        self._neg_v = -self.v_max
         self._tick_dt = math.nan
-        self._tick_constants = (self.a_max, self.a_max, self.a_max)
+        self._tick_constants = (self.a_max, self.a_max, self.a_max, self.a_max)
 
-    def _tick(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``a·dt``, the braking reserve ``a·dt²/8`` and ``a·dt²`` (n,), cached for the last dt."""
+    def _tick(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``a·dt`` (n,), and ``a·dt``, the braking reserve ``a·dt²/8`` and ``a·dt²`` stacked
+        twice (2, n), cached for the last dt. (Arrays of the shape they meet: broadcasting a
+        (n,) row over (2, n) costs several times the operation itself at this size.)"""
         if dt != self._tick_dt:
             adt = self.a_max * dt
-            self._tick_constants = (adt, 0.125 * adt * dt, adt * dt)
+            self._tick_constants = (adt, np.stack([adt, adt]), np.tile(0.125 * adt * dt, (2, 1)),
+                                    np.tile(adt * dt, (2, 1)))
             self._tick_dt = dt
         return self._tick_constants
 
@@ -109,7 +113,7 @@ class JointLimits:
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qdot_prev, dtype=float)
-        adt, reserve, adt_dt = self._tick(dt)
+        adt, adt2, reserve2, adt_dt2 = self._tick(dt)
         # Row 0: distance to the upper limit, row 1: to the lower one; both rows take the same
         # per-joint formula, so it runs once on the (2, n) stack.
         D = np.empty((2, q.shape[0]))
@@ -119,11 +123,11 @@ class JointLimits:
         # Largest speed toward a limit D away that still stops in time: v²/2a + v·dt/2 is the
         # stopping distance for v a whole multiple of a·dt; in between the staircase needs up
         # to a·dt²/8 more, kept in reserve.
-        brake = adt * (np.sqrt(0.25 + 2.0 * np.maximum(D - reserve, 0.0) / adt_dt) - 0.5)
-        lim = np.where(D > 0, np.minimum(lin, brake), lin)
-        v = self.v_max
-        ub = np.minimum(np.maximum(lim[0], -v), v)
-        lb = np.minimum(np.maximum(-lim[1], -v), v)
+        brake = adt2 * (np.sqrt(0.25 + 2.0 * np.maximum(D - reserve2, 0.0) / adt_dt2) - 0.5)
+        lim = np.minimum(lin, brake, out=lin, where=D > 0)  # toward a limit still ahead
+        v, neg_v = self.v_max, self._neg_v
+        ub = np.minimum(np.maximum(lim[0], neg_v), v)
+        lb = np.minimum(np.maximum(-lim[1], neg_v), v)
         crossed = lb > ub
         if crossed.any():
             mid = 0.5 * (lb + ub)

@@ -208,10 +208,12 @@ class VisualServo:
             else positive(max_camera_rate, "max_camera_rate")
         self._capped = self.max_camera_speed is not None or self.max_camera_rate is not None
         # pixel <-> normalised conversion of Camera.to_normalized / to_pixels, without
-        # re-validating arrays this class has already checked
-        self._cxy = np.array([camera.cx, camera.cy])
-        self._fxy = np.array([camera.fx, camera.fy])
-        size = np.array([float(camera.width), float(camera.height)])
+        # re-validating arrays this class has already checked; (k, 2) like the points they
+        # meet (broadcasting a row costs more than the operation at this size)
+        k2 = (self.k, 1)
+        self._cxy = np.tile([camera.cx, camera.cy], k2)
+        self._fxy = np.tile([camera.fx, camera.fy], k2)
+        size = np.tile([float(camera.width), float(camera.height)], k2)
         self._centre, self._reach = 0.5 * size, 2.0 * size
         self.reset()
 

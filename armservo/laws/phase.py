@@ -17,6 +17,7 @@ the spin axis. No ellipse axes are needed, so edge-on traces are fine.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -99,17 +100,17 @@ def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | n
     t_vec = d.ravel()
     e = (x_hat - desired).ravel()
     L = point_interaction(x_hat, depth)
-    nt = float(np.linalg.norm(t_vec))
+    nt = math.sqrt(float(t_vec.dot(t_vec)))  # (np.linalg.norm's arithmetic, without its checks)
     if nt > 1e-12:
         t_hat = t_vec / nt
-        L = L - np.outer(t_hat, t_hat @ L)
+        L = L - t_hat[:, None] * (t_hat @ L)[None, :]  # (np.outer's arithmetic)
         # The projection leaves one weak direction, the orbit about the spin axis. It is
         # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
         # would turn fit noise into large motions along the orbit. Make the symmetry exact:
         # L - σ₆u₆v₆ᵀ = L(I - v₆v₆ᵀ), v₆ the eigenvector of LᵀL of the smallest eigenvalue
         # (a 6x6 eigh: cheaper than the SVD of L).
         v = sym_eig(L.T @ L)[1][:, 0]
-        L = L - np.outer(L @ v, v)
+        L = L - (L @ v)[:, None] * v[None, :]
     return tau, x_hat, e, L
 
 
