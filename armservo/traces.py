@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import math
+import warnings
 from dataclasses import dataclass, replace
 from typing import Literal, NamedTuple
 
@@ -42,6 +43,34 @@ FloatArray = NDArray[np.float64]
 #: 0.4 42 (40 without orbit depths); presumably a tight test puts profile depths next to orbit
 #: depths in one window.
 _RAY_TOL = 0.2
+
+#: With at least this many trusted markers, their fits' residuals and orbit depths describe
+#: the body well enough to judge the others by (:func:`_outliers`, and the depth of an
+#: untrusted marker in :meth:`TraceEstimator._depths`). With fewer (4 markers: the tests, the
+#: sweep) neither rule applies: tried there, both together made runs converge sooner when they
+#: did (41 of the 54 of 144 sweep runs whose time changed) but gained 5 runs and lost 8, one of
+#: them a published acceptance run (the UR5 about x stalled after a single gated refit).
+_BODY_MARKERS = 8
+#: A marker whose fit misses its own samples by more than this many times the median RMS
+#: residual of the trusted markers (and by more than :data:`_OUTLIER_FLOOR`) is not trusted.
+#: One rigid body seen by one camera gives every marker the same noise and model error, so
+#: such a marker's fit is wrong, not its data. It mattered with 64 markers: two markers with
+#: tiny traces near the spin axis (a 30 px ellipse) got fits 40-1200 px off their samples,
+#: kept by the law for 12 s; their orbits then gave absurd compensation depths (0.06-1.1 m for
+#: Ẑ = 0.4 m) that kept the next fits as wrong.
+_OUTLIER_FACTOR = 5.0
+#: [normalised] 3 px at f = 600 px: below it no fit is an outlier (a window of near-exact
+#: fits has a tiny median).
+_OUTLIER_FLOOR = 0.005
+
+
+def _outliers(residual: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The valid markers (k,) whose residual [normalised] marks their fit as wrong (see
+    :data:`_OUTLIER_FACTOR`); none with fewer than :data:`_BODY_MARKERS` valid markers."""
+    if int(np.count_nonzero(valid)) < _BODY_MARKERS:
+        return np.zeros_like(valid)
+    limit = max(_OUTLIER_FLOOR, _OUTLIER_FACTOR * float(np.median(residual[valid])))
+    return valid & (residual > limit)
 
 
 class TraceBuffer:
@@ -382,7 +411,7 @@ class TraceEstimator:
         self._omega_hint: float | None = None
         self._still = False
         # the last trusted fit and the camera it was made in
-        self._fit_prev: tuple[TrajectoryFit, pin.SE3] | None = None
+        self._fit_prev: tuple[TrajectoryFit, pin.SE3, NDArray[np.bool_]] | None = None  # + trusted
         self._ref_phase: float | None = None
         self._pending: TraceEstimate | None = None  # last untrusted estimate, before ω is known
         self._since_search = 0
@@ -435,15 +464,17 @@ class TraceEstimator:
         Where the orbit does not explain the sample (a bad or aliased fit, a wrong phase), its
         point lies off the ray and the projection is no depth at all; there, beyond
         :data:`_RAY_TOL` · Z from the ray or nearer than 5 cm, the sample keeps the fit's depth
-        profile in its own camera (:meth:`_depths_profile`).
+        profile in its own camera (:meth:`_depths_profile`). A marker the last fit does not
+        trust takes, in each frame, the median orbit depth of the trusted markers, if there are
+        :data:`_BODY_MARKERS` of them (with ``markers``: among those rows).
         """
         if not self.depth_from_fit or self._fit_prev is None:
             return depth
-        fit, fit_pose = self._fit_prev
+        fit, fit_pose, valid = self._fit_prev
         if fit.model != "projective":
             return depth
         M = world_orbits(fit, fit_pose, depth, self._ref_phase)  # (k, 3, 3)
-        params, valid = fit.params, fit.valid
+        params = fit.params
         if markers is not None:
             M, params, valid = M[markers], params[markers], valid[markers]
         ph = fit.phase_at(t)
@@ -455,7 +486,18 @@ class TraceEstimator:
         Z = dr / np.einsum("kni,kni->kn", ray, ray)  # (|r| >= 1: its third coordinate is 1)
         off2 = np.einsum("kni,kni->kn", d, d) - dr * Z  # squared distance of the point to the ray
         ok = valid[:, None] & (Z > 0.05) & (off2 <= (_RAY_TOL * Z) ** 2)
-        return np.where(ok, Z, base)  # (unseen samples: NaN rays, not ok)
+        Z = np.where(ok, Z, base)  # (unseen samples: NaN rays, not ok)
+        lost = ~valid
+        if lost.any() and int(np.count_nonzero(valid)) >= _BODY_MARKERS:
+            # A marker without a trusted orbit (new in view, or its fit an outlier) would take
+            # Ẑ, the depth in the fit's camera: wrong by the camera's motion since its sample
+            # (150 px off after a 25 cm approach). The orbit depths of the markers trusted in
+            # the same frame say where the body was seen from there; take their median.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # frames with no orbit depth
+                frame = np.nanmedian(np.where(ok, Z, np.nan), axis=0)  # (n,)
+            Z[lost] = np.where(np.isnan(frame), Z[lost], frame)
+        return Z
 
     def _depths_profile(self, params: FloatArray, valid: NDArray[np.bool_], U: FloatArray,
                         depth: float) -> FloatArray:
@@ -635,7 +677,7 @@ class TraceEstimator:
             t, xy = self._window(camera_pose, depth, last)
         fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
                                min_coverage=self.min_coverage, still_tol=self.still_tol)
-        valid = fit.valid.copy()
+        valid = fit.valid & ~_outliers(fit.residual, fit.valid)
         if int(valid.sum()) < self.min_markers:
             covered = float(np.max(fit.coverage)) if fit.coverage.size else 0.0
             status = TraceStatus.WAITING if covered < self.min_coverage else TraceStatus.TOO_FEW
@@ -643,7 +685,7 @@ class TraceEstimator:
         # Only a rate that gave trusted fits becomes the warm start and sizes the window: a
         # rate from a short, early window must not lock the estimator onto its own window.
         self._omega = omega
-        self._fit_prev = fit, camera_pose.copy()
+        self._fit_prev = fit, camera_pose.copy(), valid
         if self.carry:
             self._carried = _Carried(
                 world_orbits(fit, camera_pose, depth, self._ref_phase),

@@ -444,3 +444,103 @@ def test_a_carried_fit_that_does_not_explain_the_newest_frame_is_refitted() -> N
 def test_bad_carry_options_are_rejected(options: dict[str, float]) -> None:
     with pytest.raises(ValueError, match="carry_radius must be >= 0 and carry_innovation > 0"):
         TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
+
+
+def _many(residual: list[float], n: int = 8) -> list[float]:
+    """``residual`` after n trusted markers of residual 1e-3 [normalised] (a body median)."""
+    return [1e-3] * n + residual
+
+
+@pytest.mark.parametrize(("residual", "valid", "expected"), [
+    # a fit 20x the median and above the floor: an outlier
+    (_many([2e-2]), [1] * 9, [0] * 8 + [1]),
+    # the median is taken over the trusted markers only (9e-2 not trusted, not counted)
+    (_many([9e-2, 2e-2]), [1] * 8 + [0, 1], [0] * 9 + [1]),
+    # 40x a near-exact median, yet under the floor (3 px at f = 600 px): no outlier
+    ([1e-4] * 8 + [4e-3], [1] * 9, [0] * 9),
+    # under 5x the median: none
+    (_many([4.9e-3]), [1] * 9, [0] * 9),
+    # fewer than _BODY_MARKERS trusted markers: no body to judge by
+    (_many([5e-2], n=6), [1] * 7, [0] * 7),
+])
+def test_outlier_fits_are_those_far_above_the_trusted_median(
+        residual: list[float], valid: list[int], expected: list[int]) -> None:
+    assert traces_mod._BODY_MARKERS == 8
+    got = traces_mod._outliers(np.array(residual), np.array(valid, dtype=bool))
+    np.testing.assert_array_equal(got, np.array(expected, dtype=bool))
+
+
+def _twelve(t: np.ndarray, rate: float, **kwargs: float) -> np.ndarray:
+    """(n, 12, 3) world points: four sets of :func:`circle_points`, a quarter turn apart, on
+    circles of 5-8 cm."""
+    return np.concatenate([circle_points(t + j * math.pi / (2 * rate), rate,
+                                         radius=0.08 - 0.01 * j, **kwargs)
+                           for j in range(4)], axis=1)
+
+
+def test_a_marker_whose_fit_misses_its_samples_is_not_trusted() -> None:
+    """Twelve markers of one spinning body seen by a still camera; one marker's image jumps by
+    18 px RMS from frame to frame (a wrong track). Its fit covers the whole orbit, so the fit
+    itself calls it OK; the estimator does not trust it (its residual is ~35x the others'),
+    and its depth then comes from the trusted markers, not from its own orbit."""
+    rate = 0.8
+    t = np.arange(0, 10.0, 1 / FPS)
+    pts = _twelve(t, rate)
+    est = TraceEstimator(12, FPS)
+    cam = pin.SE3.Identity()
+    rng = np.random.default_rng(3)
+    for i, ti in enumerate(t):
+        xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(12, 2))
+        xy[11] += rng.normal(scale=0.03, size=2)
+        est.push(ti, xy, cam)
+        out = est.estimate(cam, 0.5)
+    assert out.status is TraceStatus.OK and out.fit is not None
+    assert out.fit.valid.all()  # the fit's own verdict: every arc covered
+    assert out.fit.residual[11] > 20 * np.median(out.fit.residual[:11])
+    np.testing.assert_array_equal(out.valid, [True] * 11 + [False])
+    assert est._fit_prev is not None
+    np.testing.assert_array_equal(est._fit_prev[2], out.valid)
+
+
+def test_an_untrusted_marker_takes_the_trusted_markers_depth_in_each_frame() -> None:
+    """A camera approaching along its optical axis at 2 cm/s, markers on circles facing it:
+    every marker is at the same depth in each frame, 0.5 m + the camera's distance back then.
+    A marker without a trusted orbit gets, per sample, the median orbit depth of the trusted
+    markers in that frame, i.e. its true depth; Ẑ (the depth now) was 16 cm off for the
+    oldest samples of the window. With fewer than 8 trusted markers it keeps Ẑ."""
+    rate = 0.8
+    t = np.arange(0, 12.0, 1 / FPS)
+    pts = _twelve(t, rate, tilt=0.0, stack=0.0)
+    est = TraceEstimator(12, FPS)
+
+    def camera(ti: float) -> pin.SE3:
+        return pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.02 * (t[-1] - ti)]))
+
+    for i, ti in enumerate(t):
+        est.push(ti, project(pts[i], camera(ti)), camera(ti))
+        out = est.estimate(camera(ti), 0.5)
+    assert out.status is TraceStatus.OK and out.valid.all()
+    assert est._fit_prev is not None
+    fit, pose, _ = est._fit_prev
+    tw = est.buffer.times(out.n_frames)
+    # (the orbits are at depth Ẑ = 0.5 m from the camera of the last refit, up to 5 frames ago)
+    true = 0.5 + float(pose.translation[2]) + 0.02 * (t[-1] - tw)
+    trusted = est._depths(tw, 0.5)
+    assert isinstance(trusted, np.ndarray)
+    np.testing.assert_allclose(trusted, np.broadcast_to(true, trusted.shape), atol=2e-3)
+    lost = np.zeros(12, dtype=bool)
+    lost[[3, 11]] = True  # 10 trusted
+    est._fit_prev = fit, pose, ~lost
+    depths = est._depths(tw, 0.5)
+    assert isinstance(depths, np.ndarray)
+    np.testing.assert_array_equal(depths[~lost], trusted[~lost])
+    for m in (3, 11):
+        np.testing.assert_array_equal(depths[m], np.median(trusted[~lost], axis=0))
+        np.testing.assert_allclose(depths[m], true, atol=2e-3)
+    assert float(np.max(true)) - 0.5 > 0.15  # what Ẑ would have been off by
+    lost[:5] = True  # 7 trusted: too few to stand for the body; the lost keep Ẑ
+    est._fit_prev = fit, pose, ~lost
+    depths = est._depths(tw, 0.5)
+    assert isinstance(depths, np.ndarray)
+    np.testing.assert_array_equal(depths[~lost], trusted[~lost])
+    np.testing.assert_allclose(depths[lost], 0.5)
