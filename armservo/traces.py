@@ -702,23 +702,28 @@ class TraceEstimator:
         return math.sqrt(float(dp @ dp)) + carried.depth * angle <= self.carry_radius
 
     def _explains(self, est: TraceEstimate) -> bool:
-        """True if the carried estimate explains the newest frame: it trusts every marker seen
-        now (a marker that came into view may be trusted by a refit), and its prediction at
-        the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
-        markers seen (see ``carry_innovation``)."""
+        """True if the carried estimate explains the newest frame: its fit covers every marker
+        seen now (a marker that came into view may be trusted by a refit), and its prediction
+        at the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
+        trusted markers seen (see ``carry_innovation``). A marker whose fit the estimator
+        distrusts (:func:`_outliers`) waits for the next ω update's refit: its window, not a
+        refit, is what is wrong, and refitting every frame for it cost 26 of 300 goal ticks
+        with 64 markers."""
         fit = est.fit
         assert fit is not None
         t, xy = self.buffer.newest()
         seen = xy[:, 0] == xy[:, 0]  # not NaN
-        if (seen > est.valid).any():  # seen and not trusted
+        if (seen > fit.valid).any():  # seen and not fitted
             return False
         if self.carry_innovation is None:
             return True
-        # (the caller carries only frames that see a marker, all of them trusted now)
-        n = int(np.count_nonzero(seen))
-        params, xy = (fit.params, xy) if n == self.k else (fit.params[seen], xy[seen])
+        use = seen & est.valid
+        n = int(np.count_nonzero(use))
+        if n == 0:
+            return False  # nothing trusted to judge the carried fit by
+        params, xy = (fit.params, xy) if n == self.k else (fit.params[use], xy[use])
         d = trajectory_point(fit.model, params, fit.omega * (t - fit.t_ref))[0] - xy
-        return float(np.vdot(d, d)) <= n * self.carry_innovation ** 2  # RMS over the seen
+        return float(np.vdot(d, d)) <= n * self.carry_innovation ** 2  # RMS over those
 
     def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""

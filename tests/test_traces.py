@@ -482,18 +482,23 @@ def test_a_marker_whose_fit_misses_its_samples_is_not_trusted() -> None:
     """Twelve markers of one spinning body seen by a still camera; one marker's image jumps by
     18 px RMS from frame to frame (a wrong track). Its fit covers the whole orbit, so the fit
     itself calls it OK; the estimator does not trust it (its residual is ~35x the others'),
-    and its depth then comes from the trusted markers, not from its own orbit."""
+    and its depth then comes from the trusted markers, not from its own orbit. Seen every
+    frame, it does not make every frame a refit: the fit is still carried between ω updates
+    (the innovation is judged on the trusted markers)."""
     rate = 0.8
     t = np.arange(0, 10.0, 1 / FPS)
     pts = _twelve(t, rate)
     est = TraceEstimator(12, FPS)
     cam = pin.SE3.Identity()
     rng = np.random.default_rng(3)
+    refitted = []
     for i, ti in enumerate(t):
         xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(12, 2))
         xy[11] += rng.normal(scale=0.03, size=2)
         est.push(ti, xy, cam)
         out = est.estimate(cam, 0.5)
+        refitted.append(out.refitted)
+    assert sum(refitted[-60:]) <= 12  # the ω updates (every 6 frames), not 60
     assert out.status is TraceStatus.OK and out.fit is not None
     assert out.fit.valid.all()  # the fit's own verdict: every arc covered
     assert out.fit.residual[11] > 20 * np.median(out.fit.residual[:11])
