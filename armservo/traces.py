@@ -326,22 +326,22 @@ class TraceEstimator:
             approach frames (6-27 % instead of 1-20 % on the tumbling runs) but, single runs
             being chaotic, converged later on the Panda about y (51 s instead of 25 s) and
             oblique (37 s instead of 25 s) and lost a sweep run that refitting wins.
-        carry_innovation: the most the carried fit's prediction of the newest frame (at its
-            phase ``ω (t - t_ref)``) may differ from the markers seen, RMS [normalised;
-            0.005 is 3 px at f = 600 px], for the fit to be carried; farther, the frame is
-            refitted. A frame that sees a marker the carried fit does not trust is refitted
-            too. None: no check. Without it, fits were carried that no longer explained the
-            images by 10-90 px: in fast approaches (where the refits miss the newest frame by
-            as much) and with ω at a harmonic (at 2ω the carried phase drifts ~1.5 px per
-            frame), which slowed the Panda about x (27-61 s instead of 22 s), left the law
-            comparison's 15 s run at 13 mm and the edge-on satellite at 4.3 mm / 0.55°; with
-            it all three are back at their refit figures. At the goal the innovation is the
-            pixel noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous
-            sweep of 48 runs (``armservo sweep --samples 48 --laws phase --modes
-            continuous``): 40 successes with 3 px (2 gained, none lost against never carrying,
-            38), 41 without the check (4 gained, 1 lost); 8 px also gave 39-41 but left
-            ``on_ellipse`` about y moving. The differences are slow runs ending near the time
-            limit, which this sweep does not separate.
+        carry_innovation: the most the carried fit's prediction of the newest frame (at its phase
+            ``ω (t - t_ref)``) may differ from the trusted markers seen, RMS [normalised; 0.005 is
+            3 px at f = 600 px], for the fit to be carried; farther, the frame is refitted. A
+            frame that sees a marker the carried fit does not cover (its fit not valid: new in
+            view, a short arc) is refitted too. None: no check. Without it, fits were carried that
+            no longer explained the images by 10-90 px: in fast approaches (where the refits miss
+            the newest frame by as much) and with ω at a harmonic (at 2ω the carried phase drifts
+            ~1.5 px per frame), which slowed the Panda about x (27-61 s instead of 22 s), left the
+            law comparison's 15 s run at 13 mm and the edge-on satellite at 4.3 mm / 0.55°; with
+            it all three are back at their refit figures. At the goal the innovation is the pixel
+            noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous sweep of 48
+            runs (``armservo sweep --samples 48 --laws phase --modes continuous``): 40 successes
+            with 3 px (2 gained, none lost against never carrying, 38), 41 without the check (4
+            gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y moving. The
+            differences are slow runs ending near the time limit, which this sweep does not
+            separate.
     """
 
     def __init__(
