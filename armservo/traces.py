@@ -410,8 +410,8 @@ class TraceEstimator:
         self._omega: float | None = None
         self._omega_hint: float | None = None
         self._still = False
-        # the last trusted fit and the camera it was made in
-        self._fit_prev: tuple[TrajectoryFit, pin.SE3, NDArray[np.bool_]] | None = None  # + trusted
+        # the last trusted fit, the camera it was made in, and the markers it trusted
+        self._fit_prev: tuple[TrajectoryFit, pin.SE3, NDArray[np.bool_]] | None = None
         self._ref_phase: float | None = None
         self._pending: TraceEstimate | None = None  # last untrusted estimate, before ω is known
         self._since_search = 0

@@ -482,7 +482,7 @@ def test_a_marker_whose_fit_misses_its_samples_is_not_trusted() -> None:
     """Twelve markers of one spinning body seen by a still camera; one marker's image jumps by
     18 px RMS from frame to frame (a wrong track). Its fit covers the whole orbit, so the fit
     itself calls it OK; the estimator does not trust it (its residual is ~35x the others'),
-    and its depth then comes from the trusted markers, not from its own orbit. Seen every
+    and records it untrusted for the next compensation's depths (``_fit_prev``). Seen every
     frame, it does not make every frame a refit: the fit is still carried between ω updates
     (the innovation is judged on the trusted markers)."""
     rate = 0.8
