@@ -11,6 +11,7 @@ import pytest
 
 import armservo
 from armservo import Arm, Camera
+from armservo.metrics import Metrics
 
 #: Robots of ``robots/`` the foundation is tested on in closed loop.
 SERVO_ROBOTS = ("panda", "ur5")
@@ -39,3 +40,11 @@ def arm(request: pytest.FixtureRequest) -> Arm:
     """Each of the closed-loop robots in turn (Panda, UR5)."""
     return request.getfixturevalue(request.param)
 
+
+def assert_safe(m: Metrics, violations: int = 0) -> None:
+    """A closed loop's safety metrics (DESIGN §6): finite commands, ``violations`` ticks outside
+    the position limits, velocities and accelerations within their limits."""
+    assert m.nonfinite_commands == 0
+    assert m.position_limit_violations == violations
+    assert m.max_qdot_ratio <= 1.0 + 1e-9
+    assert m.max_qddot_ratio <= 1.0 + 1e-6

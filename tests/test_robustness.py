@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import assert_safe
 from hypothesis import HealthCheck, Phase, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -58,13 +59,6 @@ def scene(rate: float = RATE, axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
         markers = np.array([[0.0, 0.06, 0.0], [0.0, -0.06, 0.0], [0.0, 0.0, 0.04], [0.0, 0.03, -0.04]])
     return make_scenario("panda", target=tgt, markers=markers, rate=rate, axis_camera=axis,
                          standoff=0.4, seed=1, offset_m=(0.15, 0.25), offset_deg=(20, 45))
-
-
-def assert_safe(m: Metrics, violations: int = 0) -> None:
-    assert m.nonfinite_commands == 0
-    assert m.position_limit_violations == violations
-    assert m.max_qdot_ratio <= 1.0 + 1e-9
-    assert m.max_qddot_ratio <= 1.0 + 1e-6
 
 
 def decelerates_to_rest(qdot: FloatArray, a_dt: FloatArray) -> None:

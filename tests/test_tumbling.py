@@ -13,6 +13,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from conftest import assert_safe
 
 from armservo.laws import LawStatus
 from armservo.metrics import Metrics
@@ -43,17 +44,10 @@ def run(robot: str, axis: str, law: str, mode: str = "continuous", duration: flo
     return log, m
 
 
-def assert_safe(log: SimulationLog, m: Metrics) -> None:
-    assert m.nonfinite_commands == 0
-    assert m.position_limit_violations == 0
-    assert m.max_qdot_ratio <= 1.0 + 1e-9
-    assert m.max_qddot_ratio <= 1.0 + 1e-6
-
-
 @pytest.mark.parametrize("axis", list(AXES))
 def test_phase_continuous_reaches_the_desired_pose(axis: str) -> None:
-    log, m = run("panda", axis, "phase")
-    assert_safe(log, m)
+    _, m = run("panda", axis, "phase")
+    assert_safe(m)
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
     assert m.convergence_time_s <= 8 * REV
     # joint velocities decay: max |q̇| over the last revolution
@@ -63,7 +57,7 @@ def test_phase_continuous_reaches_the_desired_pose(axis: str) -> None:
 @pytest.mark.parametrize("axis", list(AXES))
 def test_phase_stop_and_go_reaches_the_desired_pose_observing_at_rest(axis: str) -> None:
     log, m = run("panda", axis, "phase", "stop_and_go", duration=16 * REV)
-    assert_safe(log, m)
+    assert_safe(m)
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
     # Until it converged the arm spent most ticks holding still to observe (0.75 rev per
     # cycle), moving 1/λ between observations.
@@ -83,7 +77,7 @@ def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
     limit the chase about x co-rotates with the target, 2.4 mm from it modulo spin while the
     joints move at up to 2.3 rad/s; uncapped it stayed 3-31 cm off.)"""
     log, m = run("panda", axis, "classic")
-    assert_safe(log, m)
+    assert_safe(m)
     last_rev = log.t >= log.t[-1] - REV
     lag = np.nanmedian(log.image_error_px[last_rev])
     print(f"median image error over the last revolution: {lag:.1f} px")
@@ -94,8 +88,8 @@ def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
 
 
 def test_classic_converges_on_a_still_satellite() -> None:
-    log, m = run("panda", "z", "classic", duration=20.0, rate=0.0)
-    assert_safe(log, m)
+    _, m = run("panda", "z", "classic", duration=20.0, rate=0.0)
+    assert_safe(m)
     # 0.5 px of noise on 4 points keeps a noise-driven jitter (no averaging in classic IBVS)
     assert m.translation_error_mm < 2.0 and m.rotation_error_deg < 0.3
     assert m.convergence_time_s < 10.0
@@ -108,7 +102,7 @@ def test_paper_law_drives_the_markers_out_of_view(axis: str) -> None:
     centre): the task is contradictory, the camera is driven off until the markers leave the
     image, and the servo then holds at rest (no task, no limit violated)."""
     log, m = run("panda", axis, "paper")
-    assert_safe(log, m)
+    assert_safe(m)
     assert m.translation_error_mm > 100.0
     late = log.outputs[-int(REV * 30):]
     assert all(o.status is ServoStatus.HOLD for o in late)
@@ -129,7 +123,7 @@ def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: s
         log, m = run("panda", axis, "on_ellipse") if seed == 0 else \
             scenario("panda", axis).run(EIGHT_REVS, noise_px=0.5, seed=seed, law="on_ellipse")
         print(f"\nnoise seed {seed}: {m.summary()}")
-        assert_safe(log, m)
+        assert_safe(m)
         final = log.outputs[-1]
         assert final.status is ServoStatus.OK and final.error.shape == (4,), "one row per marker"
         at_rest += m.image_error_px < 0.5 and m.max_qdot_window < 0.01
@@ -138,15 +132,15 @@ def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: s
 
 @pytest.mark.parametrize("axis", ["z", "x"])
 def test_ur5_phase_continuous_converges(axis: str) -> None:
-    log, m = run("ur5", axis, "phase")
-    assert_safe(log, m)
+    _, m = run("ur5", axis, "phase")
+    assert_safe(m)
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
     assert m.convergence_time_s <= 8 * REV
 
 
 def test_still_target_degrades_to_classic_ibvs() -> None:
     log, m = run("panda", "z", "phase", duration=20.0, rate=0.0)
-    assert_safe(log, m)
+    assert_safe(m)
     assert ServoStatus.STILL_TARGET.value in log.status
     assert log.outputs[-1].law_status is LawStatus.STILL_TARGET
     assert m.translation_error_mm < 2.0 and m.rotation_error_deg < 0.3
@@ -160,7 +154,7 @@ def test_markers_hidden_for_two_seconds() -> None:
     t_hide = 20.0
     log, m = sc.run(EIGHT_REVS, noise_px=0.5, seed=0, world_options={"blackouts": [(t_hide, 22.0)]},
                     law="phase")
-    assert_safe(log, m)
+    assert_safe(m)
     hidden = (log.t >= t_hide) & (log.t < 22.0)
     assert np.all(np.isnan(log.pixels[hidden]))
     assert all(o.n_visible == 0 for o, h in zip(log.outputs, hidden, strict=True) if h)
@@ -178,8 +172,8 @@ def test_phase_continuous_with_more_markers_than_the_omega_search_uses() -> None
                        offset_m=(0.15, 0.25), offset_deg=(20, 45))
     servo = sc.servo(law="phase")
     assert servo.k == 16 and servo.law.traces is not None and servo.law.traces.omega_markers == 8
-    log, m = sc.run(40.0, noise_px=0.5, seed=0, law="phase")
+    _, m = sc.run(40.0, noise_px=0.5, seed=0, law="phase")
     print(f"\nur5 grid16 phase continuous: {m.summary()}")
-    assert_safe(log, m)
+    assert_safe(m)
     assert m.translation_error_mm <= 2.0 and m.rotation_error_deg <= 0.3
     assert m.convergence_time_s <= 30.0 and m.max_qdot_window < 0.02
