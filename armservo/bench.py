@@ -51,7 +51,7 @@ from armservo.arm import CAMERA_FRAME, Arm
 from armservo.laws import LAWS, keeps_traces
 from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
-from armservo.target import RigidTarget, satellite_mockup
+from armservo.target import grid_target
 
 STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "error_law", "qp_cost",
           "qp_solve")
@@ -253,18 +253,6 @@ def split_solvers(requested: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 # --------------------------------------------------------------------------- our servo
-def grid_target(k: int) -> RigidTarget:
-    """The satellite mock-up with ``k`` markers on a grid over its front face."""
-    sat = satellite_mockup()
-    n = math.ceil(math.sqrt(k))
-    u = np.linspace(-0.08, 0.08, n)
-    uv = np.array([(a, b) for b in u for a in u])[:k]
-    # break the grid's symmetry a little so that every marker is distinct
-    uv = uv + 0.004 * np.sin(np.arange(k))[:, None]
-    markers = np.column_stack([uv, np.full(k, 0.1)])
-    return RigidTarget(markers, np.tile([0.0, 0.0, 1.0], (k, 1)), boxes=sat.boxes, name=f"grid{k}")
-
-
 @contextlib.contextmanager
 def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> Iterator[None]:
     """Wrap the stage functions so that each call adds its duration to ``log[stage]`` (and each

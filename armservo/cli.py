@@ -223,13 +223,20 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from armservo.sweep import RunRecord, SweepPlan, format_rate_table, format_table, run_sweep
+    from armservo.sweep import (
+        SATELLITE_MARKERS,
+        RunRecord,
+        SweepPlan,
+        format_factor_table,
+        format_table,
+        run_sweep,
+    )
 
     try:
         plan = SweepPlan(robots=args.robots, axes=args.axes, rates=args.rates, noises=args.noise,
-                         offsets=args.offsets, seeds=args.seeds, laws=args.laws,
-                         modes=args.modes, samples=args.samples, sample_seed=args.sample_seed,
-                         duration=args.duration)
+                         offsets=args.offsets, markers=args.markers, seeds=args.seeds,
+                         laws=args.laws, modes=args.modes, samples=args.samples,
+                         sample_seed=args.sample_seed, duration=args.duration)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     print(f"{len(plan.conditions())} conditions x {len(plan.laws)} laws x {len(plan.modes)} "
@@ -245,8 +252,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             c = r.condition
             conv = r.metrics.get("convergence_time_s", math.nan)
             what = f"converged {conv:.1f} s" if r.success else r.reason
+            markers = "" if c.markers == SATELLITE_MARKERS else f"{c.markers} markers "
             print(f"[{done}/{total}] {c.robot} {c.axis} {c.rate:g} rad/s {c.noise:g} px "
-                  f"{c.offset} seed {c.seed} {r.law}/{r.mode}: {what} "
+                  f"{c.offset} {markers}seed {c.seed} {r.law}/{r.mode}: {what} "
                   f"({r.wall_s:.1f} s wall, ETA {eta / 60:.1f} min)", flush=True)
 
     try:
@@ -256,7 +264,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     print(format_table(summary))
     print()
-    print(format_rate_table(summary))
+    print(format_factor_table(summary))
+    if len(plan.markers) > 1:
+        print()
+        print(format_factor_table(summary, "markers"))
     print(f"limit violations {summary.limit_violations}, non-finite commands "
           f"{summary.nonfinite_commands}, conditions without a start pose {summary.no_start}")
     for path in summary.files.values():
@@ -338,9 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "sweep", help="Monte-Carlo sweep of every law and mode: success rates, convergence times",
         description="Runs every law in every mode on conditions drawn from robots x spin axes x "
-                    "rates x noise x start offsets x seeds, in a pool of worker processes. Each "
-                    "finished run is appended to OUT/runs.jsonl; running the same command again "
-                    "resumes (runs already there are kept). Writes OUT/summary.md, "
+                    "rates x noise x start offsets x marker counts x seeds, in a pool of worker "
+                    "processes. Each finished run is appended to OUT/runs.jsonl; running the same "
+                    "command again resumes (runs already there are kept). Writes OUT/summary.md, "
                     "OUT/summary.json and OUT/sweep.png.")
     p.add_argument("--robots", type=_csv(str), default=sw.DEFAULT_ROBOTS, help="comma-separated robots")
     p.add_argument("--axes", type=_csv(str), default=sw.DEFAULT_AXES,
@@ -351,6 +362,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated pixel noise std [px], in [0, 2]")
     p.add_argument("--offsets", type=_csv(str), default=sw.DEFAULT_OFFSETS,
                    help=f"comma-separated start offset classes ({', '.join(sw.OFFSETS)})")
+    p.add_argument("--markers", type=_csv(int), default=sw.DEFAULT_MARKERS,
+                   help=f"comma-separated marker counts: {sw.SATELLITE_MARKERS} (default) the "
+                        "satellite mock-up's own square, any other count in "
+                        f"{sw.MARKERS_RANGE[0]}-{sw.MARKERS_RANGE[1]} a grid of that many on "
+                        "its front face")
     p.add_argument("--seeds", type=int, default=1, help="seeds per grid point")
     p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS, help="comma-separated laws")
     p.add_argument("--modes", type=_csv(str), default=MODES, help="comma-separated modes")

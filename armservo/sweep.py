@@ -1,7 +1,7 @@
 """Monte-Carlo sweep of the laws and modes over conditions nobody tuned for (``armservo sweep``).
 
 A *condition* is one draw of robot x spin axis x spin rate [rad/s] x pixel noise [px] x start
-offset class x seed; every law in every mode runs on every condition, each from the same
+offset class x marker count x seed; every law in every mode runs on every condition, each from the same
 seeded start and with the same seeded noise. A *cell* is one (law, mode) pair: per cell the
 sweep reports the success rate, the distribution of convergence times (DESIGN §6: first time
 after which the pose error modulo spin stays under 1 cm and 1°) and the failure reasons.
@@ -37,7 +37,7 @@ from armservo.metrics import Metrics
 from armservo.robots import available_robots
 from armservo.scenario import make_scenario
 from armservo.simulation import SimulationLog
-from armservo.target import satellite_mockup
+from armservo.target import RigidTarget, grid_target, satellite_mockup
 
 __all__ = [
     "OFFSETS",
@@ -72,6 +72,17 @@ DEFAULT_AXES = ("x", "y", "z", "oblique")
 DEFAULT_RATES = (0.1, 0.3, 1.0, 2.0)
 DEFAULT_NOISES = (0.0, 1.0, 2.0)
 DEFAULT_OFFSETS = ("near", "far")
+#: The satellite mock-up's own 4 markers (a square on its front face); any other count is a grid
+#: of that many over the face (:func:`~armservo.target.grid_target`, the benchmark's targets).
+SATELLITE_MARKERS = 4
+DEFAULT_MARKERS = (SATELLITE_MARKERS,)
+#: Marker counts a plan may ask for (the phase law needs 3 trusted markers).
+MARKERS_RANGE = (3, 100)
+
+
+def sweep_target(markers: int) -> RigidTarget:
+    """The target of a condition with ``markers`` markers (see :data:`SATELLITE_MARKERS`)."""
+    return satellite_mockup() if markers == SATELLITE_MARKERS else grid_target(markers)
 
 
 def sweep_duration(rate: float) -> float:
@@ -95,11 +106,15 @@ class Condition:
     noise: float  # [px]
     offset: str  # a key of OFFSETS
     seed: int
+    markers: int = SATELLITE_MARKERS  # see sweep_target
 
     @property
     def key(self) -> str:
-        """Stable identifier (also of the runs' lines in ``runs.jsonl``)."""
-        return f"{self.robot}/{self.axis}/{self.rate:g}/{self.noise:g}/{self.offset}/{self.seed}"
+        """Stable identifier (also of the runs' lines in ``runs.jsonl``). The satellite's own
+        markers add nothing to it, so the keys of sweeps made before the marker factor existed
+        still name their runs."""
+        key = f"{self.robot}/{self.axis}/{self.rate:g}/{self.noise:g}/{self.offset}/{self.seed}"
+        return key if self.markers == SATELLITE_MARKERS else f"{key}/{self.markers}m"
 
 
 @dataclass(frozen=True)
@@ -107,7 +122,9 @@ class SweepPlan:
     """The grid the conditions are drawn from, and the cells run on each.
 
     Attributes:
-        robots, axes, rates [rad/s], noises [px], offsets: the factors.
+        robots, axes, rates [rad/s], noises [px], offsets, markers: the factors (markers:
+            :data:`SATELLITE_MARKERS` for the mock-up's own square, any other count in
+            :data:`MARKERS_RANGE` for a grid of that many on its front face).
         seeds: seeds per grid point (each gives its own start pose and noise).
         laws, modes: the cells.
         samples: when given, that many conditions drawn at random (without replacement,
@@ -120,6 +137,7 @@ class SweepPlan:
     rates: tuple[float, ...] = DEFAULT_RATES
     noises: tuple[float, ...] = DEFAULT_NOISES
     offsets: tuple[str, ...] = DEFAULT_OFFSETS
+    markers: tuple[int, ...] = DEFAULT_MARKERS
     seeds: int = 1
     laws: tuple[str, ...] = DEFAULT_LAWS
     modes: tuple[str, ...] = MODES
@@ -150,6 +168,14 @@ class SweepPlan:
                     raise ValueError(f"{name} must lie in [{lo:g}, {hi:g}], got {v!r}")
             if len({f"{v:g}" for v in vals}) != len(vals):  # the run keys print them so
                 raise ValueError(f"{name} must not repeat, got {list(vals)}")
+        lo, hi = MARKERS_RANGE
+        if isinstance(self.markers, str | int) or not self.markers:
+            raise ValueError(f"markers must be a non-empty sequence, got {self.markers!r}")
+        for k in self.markers:
+            if isinstance(k, bool) or not isinstance(k, int) or not lo <= k <= hi:
+                raise ValueError(f"markers must be integers in [{lo}, {hi}], got {k!r}")
+        if len(set(self.markers)) != len(self.markers):
+            raise ValueError(f"markers must not repeat, got {list(self.markers)}")
         if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and self.seeds >= 1):
             raise ValueError(f"seeds must be an integer >= 1, got {self.seeds!r}")
         if self.samples is not None and (isinstance(self.samples, bool) or not (
@@ -162,9 +188,9 @@ class SweepPlan:
 
     def conditions(self) -> list[Condition]:
         """The conditions, in a stable order."""
-        grid = [Condition(r, a, float(w), float(n), o, s)
-                for r, a, w, n, o, s in itertools.product(
-                    self.robots, self.axes, self.rates, self.noises, self.offsets,
+        grid = [Condition(r, a, float(w), float(n), o, s, k)
+                for r, a, w, n, o, k, s in itertools.product(
+                    self.robots, self.axes, self.rates, self.noises, self.offsets, self.markers,
                     range(1, self.seeds + 1))]
         if self.samples is None or self.samples >= len(grid):
             return grid
@@ -229,7 +255,8 @@ class RunRecord:
         """Inverse of :meth:`as_dict` (null back to NaN)."""
         c = d["condition"]
         cond = Condition(str(c["robot"]), str(c["axis"]), float(c["rate"]), float(c["noise"]),
-                         str(c["offset"]), int(c["seed"]))
+                         str(c["offset"]), int(c["seed"]),
+                         int(c.get("markers", SATELLITE_MARKERS)))  # (older records: none)
         nan = math.nan
         return cls(cond, str(d["law"]), str(d["mode"]), float(d["duration"]), bool(d["success"]),
                    str(d["reason"]),
@@ -287,7 +314,7 @@ def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
     t0 = time.perf_counter()
     (off_m, off_deg) = OFFSETS[cond.offset]
     try:
-        sc = make_scenario(cond.robot, target=satellite_mockup(), rate=cond.rate,
+        sc = make_scenario(cond.robot, target=sweep_target(cond.markers), rate=cond.rate,
                            axis_camera=AXES[cond.axis], standoff=STANDOFF, seed=cond.seed,
                            offset_m=off_m, offset_deg=off_deg)
     except RuntimeError:
@@ -379,6 +406,8 @@ class SweepSummary:
             "cells": [asdict(c) | {"success_rate": c.success_rate} for c in self.cells],
             "success_by_rate": {f"{law}/{mode}": by for (law, mode), by in
                                 success_by(self.records, "rate").items()},
+            "success_by_markers": {f"{law}/{mode}": by for (law, mode), by in
+                                   success_by(self.records, "markers").items()},
         })
 
 
@@ -403,6 +432,11 @@ def summarise(plan: SweepPlan, records: Sequence[RunRecord]) -> SweepSummary:
     return SweepSummary(plan, tuple(records), tuple(cells), no_start)
 
 
+def _label(v: Any) -> str:
+    """A factor's value as the tables and JSON name it (``0.1``, ``16``, ``far``)."""
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def success_by(records: Sequence[RunRecord], factor: str) -> dict[tuple[str, str], dict[str, float]]:
     """Success rate per (law, mode) and value of a condition factor (``rate``, ``noise``...)."""
     out: dict[tuple[str, str], dict[str, list[bool]]] = {}
@@ -410,8 +444,7 @@ def success_by(records: Sequence[RunRecord], factor: str) -> dict[tuple[str, str
         if r.reason == "no_start":
             continue
         v = getattr(r.condition, factor)
-        out.setdefault((r.law, r.mode), {}).setdefault(f"{v:g}" if isinstance(v, float) else v,
-                                                       []).append(r.success)
+        out.setdefault((r.law, r.mode), {}).setdefault(_label(v), []).append(r.success)
     return {cell: {v: float(np.mean(s)) for v, s in by.items()} for cell, by in out.items()}
 
 
@@ -430,16 +463,22 @@ def format_table(summary: SweepSummary) -> str:
     return "\n".join(rows)
 
 
-def format_rate_table(summary: SweepSummary) -> str:
-    """Markdown table: success rate per cell and spin rate."""
-    by = success_by(summary.records, "rate")
-    rates = [f"{w:g}" for w in summary.plan.rates]
-    rows = ["| law | mode | " + " | ".join(f"{w} rad/s" for w in rates) + " |",
-            "| --- | --- |" + " --- |" * len(rates)]
+#: Tables of success by factor: the plan's attribute, the record's, the column heading.
+_FACTOR_TABLES = {"rate": ("rates", "{} rad/s"), "markers": ("markers", "{} markers")}
+
+
+def format_factor_table(summary: SweepSummary, factor: str = "rate") -> str:
+    """Markdown table: success rate per cell and value of ``factor`` (``rate`` or
+    ``markers``)."""
+    attr, heading = _FACTOR_TABLES[factor]
+    by = success_by(summary.records, factor)
+    values = [_label(v) for v in getattr(summary.plan, attr)]
+    rows = ["| law | mode | " + " | ".join(heading.format(v) for v in values) + " |",
+            "| --- | --- |" + " --- |" * len(values)]
     for c in summary.cells:
         vals = by.get((c.law, c.mode), {})
         rows.append(f"| {c.law} | {c.mode} | " + " | ".join(
-            f"{100 * vals[w]:.0f} %" if w in vals else "–" for w in rates) + " |")
+            f"{100 * vals[v]:.0f} %" if v in vals else "–" for v in values) + " |")
     return "\n".join(rows)
 
 
@@ -551,7 +590,9 @@ def run_sweep(
     files["summary_md"].write_text(
         f"# armservo sweep\n\n{len(plan.conditions())} conditions x {len(plan.laws)} laws x "
         f"{len(plan.modes)} modes; {summary.no_start} conditions without a start pose.\n\n"
-        f"{format_table(summary)}\n\nSuccess rate by spin rate:\n\n{format_rate_table(summary)}\n")
+        f"{format_table(summary)}\n\nSuccess rate by spin rate:\n\n{format_factor_table(summary)}\n"
+        + (f"\nSuccess rate by marker count:\n\n{format_factor_table(summary, 'markers')}\n"
+           if len(plan.markers) > 1 else ""))
     files["summary_json"].write_text(json.dumps(summary.as_dict(), indent=2))
     if plot:
         files["plot"] = out / "sweep.png"

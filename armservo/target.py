@@ -5,6 +5,7 @@ Ground truth lives here (pose, axis, rate, phase). The controller never imports 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -165,3 +166,22 @@ def satellite_mockup(
             (0.5, 0.5, 0.5)),
     )
     return RigidTarget(markers, normals, boxes=boxes, name=f"satellite-{layout}")
+
+
+def grid_target(k: int) -> RigidTarget:
+    """The satellite mock-up with ``k`` markers on a grid over its front face (edge 16 cm, like
+    the mock-up's own square), each shifted by up to 4 mm so that no two are symmetric.
+
+    Raises:
+        ValueError: ``k`` not an integer >= 1.
+    """
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+        raise ValueError(f"k must be an integer >= 1, got {k!r}")
+    k = int(k)
+    sat = satellite_mockup()
+    n = math.ceil(math.sqrt(k))
+    u = np.linspace(-0.08, 0.08, n)
+    uv = np.array([(a, b) for b in u for a in u])[:k]
+    uv = uv + 0.004 * np.sin(np.arange(k))[:, None]
+    markers = np.column_stack([uv, np.full(k, 0.1)])
+    return RigidTarget(markers, np.tile([0.0, 0.0, 1.0], (k, 1)), boxes=sat.boxes, name=f"grid{k}")

@@ -14,9 +14,9 @@ import pytest
 from numpy.typing import NDArray
 
 from armservo import Arm, ServoStatus
-from armservo.bench import grid_target
 from armservo.scenario import Scenario, make_scenario
 from armservo.simulation import SimulationLog
+from armservo.target import grid_target
 
 FloatArray = NDArray[np.float64]
 

@@ -11,8 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from armservo import AdaptiveGain, VisualServo
-from armservo.bench import grid_target
 from armservo.scenario import make_scenario
+from armservo.target import grid_target
 
 
 def test_known_answers() -> None:

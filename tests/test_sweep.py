@@ -21,8 +21,10 @@ from armservo.sweep import (
     SweepSummary,
     classify,
     load_records,
+    run_key,
     run_one,
     run_sweep,
+    sweep_target,
 )
 
 #: The CI-sized subset: two conditions (both robots, two axes, high rates, noise) x every law x
@@ -186,6 +188,13 @@ def test_sampling_is_seeded_and_without_replacement() -> None:
     ({"noises": (0.3, 0.3000001)}, "noises must not repeat"),
     ({"samples": 0}, "samples must be an integer >= 1"),
     ({"duration": -1.0}, "duration must be a finite number > 0"),
+    ({"markers": (2,)}, "markers must be integers in [3, 100], got 2"),
+    ({"markers": (101,)}, "markers must be integers in [3, 100], got 101"),
+    ({"markers": (16.0,)}, "markers must be integers in [3, 100], got 16.0"),
+    ({"markers": (True,)}, "markers must be integers in [3, 100], got True"),
+    ({"markers": 16}, "markers must be a non-empty sequence"),
+    ({"markers": ()}, "markers must be a non-empty sequence"),
+    ({"markers": (16, 16)}, "markers must not repeat"),
 ])
 def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError) as exc:
@@ -195,7 +204,8 @@ def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) ->
 
 @pytest.mark.parametrize("argv", [
     ["--rates", "3"], ["--robots", "nao"], ["--laws", "pid"], ["--modes", "x"], ["--seeds", "0"],
-    ["--noise", "a"], ["--workers", "0"], ["--duration", "-2"],
+    ["--noise", "a"], ["--workers", "0"], ["--duration", "-2"], ["--markers", "1"],
+    ["--markers", "4.5"],
 ])
 def test_cli_bad_options_exit_2(argv: list[str], tmp_path: Path,
                                 capsys: pytest.CaptureFixture[str]) -> None:
@@ -249,3 +259,59 @@ def test_an_error_run_is_recorded_and_summarised(monkeypatch: pytest.MonkeyPatch
     assert summary.cells[0].runs == 1 and summary.cells[0].reasons == {"error": 1}
     assert summary.limit_violations == 0
     assert RunRecord.from_dict(json.loads(json.dumps(r.as_dict()))).detail == r.detail
+
+
+def test_marker_counts_are_a_factor_whose_default_keeps_the_old_keys() -> None:
+    # the satellite's own markers: the same draw and keys as before the factor existed, so the
+    # README's command finds every run of the published sweep done
+    base = SweepPlan(samples=48)
+    assert SweepPlan(markers=(4,), samples=48).conditions() == base.conditions()
+    published, _ = load_records(Path(__file__).parents[1] / "docs" / "sweep" / "runs.jsonl")
+    assert {run_key(*run) for run in base.runs()} == set(published)
+    assert Condition("ur5", "z", 1.0, 2.0, "near", 3, 16).key == "ur5/z/1/2/near/3/16m"
+    both = SweepPlan(robots=("panda",), axes=("z",), rates=(1.0,), noises=(0.0,),
+                     offsets=("near",), markers=(4, 16))
+    conds = both.conditions()
+    assert [c.markers for c in conds] == [4, 16] and len({c.key for c in conds}) == 2
+    assert sweep_target(4).name == "satellite-square" and sweep_target(4).k == 4
+    assert sweep_target(16).k == 16 and sweep_target(16).name == "grid16"
+
+
+def test_a_record_without_a_marker_count_is_the_satellites() -> None:
+    r = RunRecord(Condition("ur5", "z", 1.0, 2.0, "near", 3, 16), "phase", "continuous", 5.0,
+                  False, "stalled")
+    d = json.loads(json.dumps(r.as_dict()))
+    assert RunRecord.from_dict(d).condition.markers == 16
+    del d["condition"]["markers"]  # a line written before the factor existed
+    old = RunRecord.from_dict(d)
+    assert old.condition.markers == 4 and old.key == "ur5/z/1/2/near/3/phase/continuous"
+
+
+def test_cli_sweep_over_marker_counts(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    import armservo.sweep as sweep
+
+    seen: list[int] = []
+    make = sweep.make_scenario
+
+    def spy(*a: Any, **k: Any) -> Any:
+        seen.append(k["target"].k)
+        return make(*a, **k)
+
+    monkeypatch.setattr(sweep, "make_scenario", spy)
+    code = main(["sweep", "--robots", "panda", "--axes", "z", "--rates", "2", "--noise", "0",
+                 "--offsets", "near", "--markers", "4,16", "--laws", "phase",
+                 "--modes", "continuous", "--duration", "2", "--workers", "1", "--out",
+                 str(tmp_path), "--no-plot"])
+    assert code == 0 and sorted(seen) == [4, 16]
+    out = capsys.readouterr().out
+    assert "2 conditions x 1 laws x 1 modes = 2 runs" in out
+    assert "near 16 markers seed 1 phase/continuous" in out
+    assert "| law | mode | 4 markers | 16 markers |" in out
+    md = (tmp_path / "summary.md").read_text()
+    assert "Success rate by marker count" in md
+    by = json.loads((tmp_path / "summary.json").read_text())["success_by_markers"]
+    assert set(by["phase/continuous"]) == {"4", "16"}
+    keys = [json.loads(ln)["key"] for ln in (tmp_path / "runs.jsonl").read_text().splitlines()]
+    assert sorted(keys) == ["panda/z/2/0/near/1/16m/phase/continuous",
+                            "panda/z/2/0/near/1/phase/continuous"]

@@ -11,7 +11,7 @@ import pytest
 from armservo import Arm, Camera
 from armservo.scenario import make_scenario
 from armservo.simulation import World
-from armservo.target import LAYOUTS, RigidTarget, satellite_mockup, square_markers
+from armservo.target import LAYOUTS, RigidTarget, grid_target, satellite_mockup, square_markers
 
 
 def test_spin_moves_markers_on_circles_about_the_axis() -> None:
@@ -107,3 +107,16 @@ def test_scenario_start_offsets_are_in_range() -> None:
         d, a = sc.start_offset
         assert 0.15 <= d <= 0.25 and 20 <= a <= 45
         assert sc.world().visible(0.0, sc.q_start).all()
+
+
+def test_grid_target_puts_k_distinct_markers_on_the_front_face() -> None:
+    for k in (3, 4, 16, 64):
+        t = grid_target(k)
+        assert t.k == k and t.name == f"grid{k}"
+        assert np.all(t.markers[:, 2] == 0.1)  # the front face (the bus is 20 cm deep)
+        assert np.all(np.abs(t.markers[:, :2]) <= 0.084)  # within the 16 cm pattern + shift
+        d = np.linalg.norm(t.markers[:, None] - t.markers[None], axis=2) + np.eye(k)
+        assert d.min() > 0.01  # no two markers coincide
+    for bad in (0, -3, 2.5, True, "16"):
+        with pytest.raises(ValueError, match="k must be an integer >= 1"):
+            grid_target(bad)  # type: ignore[arg-type]

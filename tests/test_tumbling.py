@@ -166,7 +166,7 @@ def test_phase_continuous_with_more_markers_than_the_omega_search_uses() -> None
     """16 markers on the satellite's face (the benchmark's grid), spinning at 1 rad/s: ω is
     searched on the 8 seen most (only those compensated over its long window), the fits and the
     law use all 16, and the arm reaches the desired pose as with 4 markers."""
-    from armservo.bench import grid_target
+    from armservo.target import grid_target
 
     sc = make_scenario("ur5", target=grid_target(16), rate=1.0, standoff=0.4, seed=1,
                        offset_m=(0.15, 0.25), offset_deg=(20, 45))
