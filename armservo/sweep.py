@@ -1,8 +1,8 @@
 """Monte-Carlo sweep of the laws and modes over conditions nobody tuned for (``armservo sweep``).
 
 A *condition* is one draw of robot x spin axis x spin rate [rad/s] x pixel noise [px] x start
-offset class x marker count x seed; every law in every mode runs on every condition, each from the same
-seeded start and with the same seeded noise. A *cell* is one (law, mode) pair: per cell the
+offset class x marker count x seed; every law in every mode runs on every condition, each from
+the same seeded start and with the same seeded noise. A *cell* is one (law, mode) pair: per cell the
 sweep reports the success rate, the distribution of convergence times (DESIGN §6: first time
 after which the pose error modulo spin stays under 1 cm and 1°) and the failure reasons.
 
@@ -49,6 +49,7 @@ __all__ = [
     "format_table",
     "run_sweep",
     "sweep_duration",
+    "sweep_target",
 ]
 
 #: Start offset classes: (distance range [m], angle range [deg]) from the desired camera pose.
