@@ -400,16 +400,15 @@ class SweepSummary:
         raise KeyError(f"no cell {law}/{mode}")
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict (plan, cells, per-rate success rates; the runs are in runs.jsonl)."""
+        """JSON-friendly dict (plan, cells, success rates per spin rate and marker count; the runs are
+        in runs.jsonl)."""
         return json_safe({
             "plan": asdict(self.plan),
             "no_start": self.no_start,
             "cells": [asdict(c) | {"success_rate": c.success_rate} for c in self.cells],
-            "success_by_rate": {f"{law}/{mode}": by for (law, mode), by in
-                                success_by(self.records, "rate").items()},
-            "success_by_markers": {f"{law}/{mode}": by for (law, mode), by in
-                                   success_by(self.records, "markers").items()},
-        })
+        } | {f"success_by_{factor}": {f"{law}/{mode}": by for (law, mode), by in
+                                       success_by(self.records, factor).items()}
+             for factor in _FACTOR_TABLES})
 
 
 def summarise(plan: SweepPlan, records: Sequence[RunRecord]) -> SweepSummary:
@@ -464,7 +463,7 @@ def format_table(summary: SweepSummary) -> str:
     return "\n".join(rows)
 
 
-#: Tables of success by factor: the plan's attribute, the record's, the column heading.
+#: Tables of success by factor (a Condition attribute): the plan's attribute, the column heading.
 _FACTOR_TABLES = {"rate": ("rates", "{} rad/s"), "markers": ("markers", "{} markers")}
 
 
