@@ -227,7 +227,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         SATELLITE_MARKERS,
         RunRecord,
         SweepPlan,
-        format_factor_table,
+        format_factor_tables,
         format_table,
         run_sweep,
     )
@@ -264,10 +264,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     print(format_table(summary))
     print()
-    print(format_factor_table(summary))
-    if len(plan.markers) > 1:
-        print()
-        print(format_factor_table(summary, "markers"))
+    print(format_factor_tables(summary))
     print(f"limit violations {summary.limit_violations}, non-finite commands "
           f"{summary.nonfinite_commands}, conditions without a start pose {summary.no_start}")
     for path in summary.files.values():

@@ -400,8 +400,8 @@ class SweepSummary:
         raise KeyError(f"no cell {law}/{mode}")
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict (plan, cells, success rates per spin rate and marker count; the runs are
-        in runs.jsonl)."""
+        """JSON-friendly dict (plan, cells, ``success_by_<factor>``: the success rates per value of
+        each factor of the plan; the runs are in runs.jsonl)."""
         return json_safe({
             "plan": asdict(self.plan),
             "no_start": self.no_start,
@@ -437,15 +437,23 @@ def _label(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
-def success_by(records: Sequence[RunRecord], factor: str) -> dict[tuple[str, str], dict[str, float]]:
-    """Success rate per (law, mode) and value of a condition factor (``rate``, ``noise``...)."""
+def tally_by(records: Sequence[RunRecord], factor: str
+             ) -> dict[tuple[str, str], dict[str, tuple[int, int]]]:
+    """Successes and runs per (law, mode) and value of a condition factor (``rate``,
+    ``noise``...); runs without a start pose are left out."""
     out: dict[tuple[str, str], dict[str, list[bool]]] = {}
     for r in records:
         if r.reason == "no_start":
             continue
         v = getattr(r.condition, factor)
         out.setdefault((r.law, r.mode), {}).setdefault(_label(v), []).append(r.success)
-    return {cell: {v: float(np.mean(s)) for v, s in by.items()} for cell, by in out.items()}
+    return {cell: {v: (sum(s), len(s)) for v, s in by.items()} for cell, by in out.items()}
+
+
+def success_by(records: Sequence[RunRecord], factor: str) -> dict[tuple[str, str], dict[str, float]]:
+    """Success rate per (law, mode) and value of a condition factor (see :func:`tally_by`)."""
+    return {cell: {v: ok / n for v, (ok, n) in by.items()}
+            for cell, by in tally_by(records, factor).items()}
 
 
 def format_table(summary: SweepSummary) -> str:
@@ -463,23 +471,43 @@ def format_table(summary: SweepSummary) -> str:
     return "\n".join(rows)
 
 
-#: Tables of success by factor (a Condition attribute): the plan's attribute, the column heading.
-_FACTOR_TABLES = {"rate": ("rates", "{} rad/s"), "markers": ("markers", "{} markers")}
+#: Tables of success by factor: the Condition attribute -> (the plan's attribute, the section's
+#: title, the column heading of a value).
+_FACTOR_TABLES = {
+    "rate": ("rates", "spin rate", "{} rad/s"),
+    "axis": ("axes", "spin axis", "{} axis"),
+    "robot": ("robots", "robot", "{}"),
+    "noise": ("noises", "pixel noise", "{} px"),
+    "offset": ("offsets", "start offset", "{} start"),
+    "markers": ("markers", "marker count", "{} markers"),
+}
 
 
 def format_factor_table(summary: SweepSummary, factor: str = "rate") -> str:
-    """Markdown table: success rate per cell and value of ``factor`` (``rate`` or
-    ``markers``)."""
-    attr, heading = _FACTOR_TABLES[factor]
-    by = success_by(summary.records, factor)
+    """Markdown table: successes / runs (and the rate) per cell and value of ``factor`` (a key
+    of ``_FACTOR_TABLES``: ``rate``, ``axis``, ``robot``, ``noise``, ``offset``, ``markers``)."""
+    if factor not in _FACTOR_TABLES:
+        raise ValueError(f"unknown factor {factor!r}; known: {', '.join(_FACTOR_TABLES)}")
+    attr, _, heading = _FACTOR_TABLES[factor]
+    by = tally_by(summary.records, factor)
     values = [_label(v) for v in getattr(summary.plan, attr)]
     rows = ["| law | mode | " + " | ".join(heading.format(v) for v in values) + " |",
             "| --- | --- |" + " --- |" * len(values)]
     for c in summary.cells:
         vals = by.get((c.law, c.mode), {})
         rows.append(f"| {c.law} | {c.mode} | " + " | ".join(
-            f"{100 * vals[v]:.0f} %" if v in vals else "–" for v in values) + " |")
+            f"{vals[v][0]}/{vals[v][1]} ({100 * vals[v][0] / vals[v][1]:.0f} %)" if v in vals
+            else "–" for v in values) + " |")
     return "\n".join(rows)
+
+
+def format_factor_tables(summary: SweepSummary) -> str:
+    """Markdown sections "Success by ...": the spin rate's always, every other factor's when the
+    plan has more than one value of it."""
+    return "\n\n".join(
+        f"Success by {title}:\n\n{format_factor_table(summary, factor)}"
+        for factor, (attr, title, _) in _FACTOR_TABLES.items()
+        if factor == "rate" or len(getattr(summary.plan, attr)) > 1)
 
 
 def plot_summary(summary: SweepSummary, path: Path) -> None:
@@ -590,9 +618,7 @@ def run_sweep(
     files["summary_md"].write_text(
         f"# armservo sweep\n\n{len(plan.conditions())} conditions x {len(plan.laws)} laws x "
         f"{len(plan.modes)} modes; {summary.no_start} conditions without a start pose.\n\n"
-        f"{format_table(summary)}\n\nSuccess rate by spin rate:\n\n{format_factor_table(summary)}\n"
-        + (f"\nSuccess rate by marker count:\n\n{format_factor_table(summary, 'markers')}\n"
-           if len(plan.markers) > 1 else ""))
+        f"{format_table(summary)}\n\n{format_factor_tables(summary)}\n")
     files["summary_json"].write_text(json.dumps(summary.as_dict(), indent=2))
     if plot:
         files["plot"] = out / "sweep.png"

@@ -67,7 +67,7 @@ def test_subset_writes_its_files(subset: SweepSummary) -> None:
     summary = json.loads(files["summary_json"].read_text())
     assert len(summary["cells"]) == 8
     md = files["summary_md"].read_text()
-    assert "| phase | continuous |" in md and "Success rate by spin rate" in md
+    assert "| phase | continuous |" in md and "Success by spin rate" in md
 
 
 def test_rerun_resumes_and_reruns_only_missing_runs(subset: SweepSummary, tmp_path: Path) -> None:
@@ -309,9 +309,43 @@ def test_cli_sweep_over_marker_counts(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "near 16 markers seed 1 phase/continuous" in out
     assert "| law | mode | 4 markers | 16 markers |" in out
     md = (tmp_path / "summary.md").read_text()
-    assert "Success rate by marker count" in md
+    assert "Success by marker count" in md
     by = json.loads((tmp_path / "summary.json").read_text())["success_by_markers"]
     assert set(by["phase/continuous"]) == {"4", "16"}
     keys = [json.loads(ln)["key"] for ln in (tmp_path / "runs.jsonl").read_text().splitlines()]
     assert sorted(keys) == ["panda/z/2/0/near/1/16m/phase/continuous",
                             "panda/z/2/0/near/1/phase/continuous"]
+
+
+def test_factor_tables_count_successes_per_value_of_every_varied_factor() -> None:
+    import armservo.sweep as sweep
+
+    plan = SweepPlan(robots=("panda", "ur5"), axes=("z",), rates=(0.1, 2.0), noises=(0.0, 2.0),
+                     offsets=("near",), laws=("phase",), modes=("continuous",))
+
+    def rec(robot: str, rate: float, noise: float, ok: bool, reason: str = "stalled") -> RunRecord:
+        metrics = {"convergence_time_s": 5.0 if ok else None, "position_limit_violations": 0,
+                   "nonfinite_commands": 0, "max_qdot_ratio": 0.5, "max_qddot_ratio": 0.5}
+        return RunRecord(Condition(robot, "z", rate, noise, "near", 1), "phase", "continuous",
+                         30.0, ok, "ok" if ok else reason, metrics)  # type: ignore[arg-type]
+
+    records = [rec("panda", 0.1, 0.0, True), rec("panda", 2.0, 2.0, False),
+               rec("ur5", 0.1, 2.0, True), rec("ur5", 0.1, 0.0, False),
+               rec("ur5", 2.0, 0.0, False, "no_start")]  # not a run: left out everywhere
+    summary = sweep.summarise(plan, records)
+    assert sweep.tally_by(summary.records, "robot") == {
+        ("phase", "continuous"): {"panda": (1, 2), "ur5": (1, 2)}}
+    rate = sweep.format_factor_table(summary, "rate")
+    assert rate.splitlines()[0] == "| law | mode | 0.1 rad/s | 2 rad/s |"
+    assert rate.splitlines()[2] == "| phase | continuous | 2/3 (67 %) | 0/1 (0 %) |"
+    noise = sweep.format_factor_table(summary, "noise")
+    assert noise.splitlines()[2] == "| phase | continuous | 1/2 (50 %) | 1/2 (50 %) |"
+    tables = sweep.format_factor_tables(summary)
+    # the rate always; robots, rates and noises vary in this plan, axes, offsets, markers not
+    assert [ln for ln in tables.splitlines() if ln.startswith("Success by")] == [
+        "Success by spin rate:", "Success by robot:", "Success by pixel noise:"]
+    by = summary.as_dict()
+    assert by["success_by_noise"]["phase/continuous"] == {"0": 0.5, "2": 0.5}
+    assert by["success_by_axis"]["phase/continuous"] == {"z": 0.5}
+    with pytest.raises(ValueError, match="unknown factor 'speed'; known: rate, axis"):
+        sweep.format_factor_table(summary, "speed")
