@@ -195,8 +195,13 @@ class VisualServo:
         self.observe_frames = int(observe_frames)
         self.move_frames = None if move_frames is None else int(move_frames)
         if mode == "stop_and_go" and isinstance(law, str) and keeps_traces(law):
-            # The camera is still while observing: nothing to compensate.
+            # The camera is still while observing: nothing to compensate. Each cycle fits its
+            # own observation, on the last window_revolutions of it, as the paper's Algorithm 1
+            # fits the window it observed (a settled window made no difference there: 81
+            # instead of 82 of 128 stop-and-go runs with the phase law, 31 instead of 32 with
+            # on_ellipse).
             law_options.setdefault("compensate", False)
+            law_options.setdefault("settled_window_revolutions", 0.0)
         self.law = make_law(law, **law_options)
         self.law.setup(self.k, 1.0 / self.dt)
         self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,

@@ -342,6 +342,20 @@ class TraceEstimator:
             gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y moving. The
             differences are slow runs ending near the time limit, which this sweep does not
             separate.
+        settled_window_revolutions: the trajectories are fitted on up to this many revolutions
+            [rev] of the frames over which the camera stayed within ``settled_radius`` [m] of
+            where it is now (at least ``window_revolutions`` in any case): samples from a
+            camera that barely moved carry little compensation error, and a longer window
+            averages more pixel noise out, as at the goal. Values up to ``window_revolutions``
+            (0, as stop-and-go servoing sets it) turn it off. At the goal with 2 px of noise at
+            2 rad/s (one revolution is 94 frames) the one-revolution fits left the camera
+            wandering 1-9 mm about the pose: on 64 phase/continuous runs at 1-2 rad/s and 1-2 px
+            (both robots, four axes, near and far) 3 revolutions within 1 cm converged 60
+            instead of 52 (none lost) and halved the final pose error (median 2.0 -> 1.0 mm, p90
+            7.7 -> 3.5 mm); within 5 mm 56, within 2 mm (the goal's wander) 52; within 2 cm or
+            5 revolutions 60 too. At 0.3 rad/s (32 runs) the same 27 converged, ending at a
+            median 0.73 instead of 2.26 mm.
+        settled_radius: see ``settled_window_revolutions`` [m].
     """
 
     def __init__(
@@ -369,6 +383,8 @@ class TraceEstimator:
         carry: bool = True,
         carry_radius: float = 0.005,
         carry_innovation: float | None = 0.005,
+        settled_window_revolutions: float = 3.0,
+        settled_radius: float = 0.01,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
@@ -406,6 +422,11 @@ class TraceEstimator:
                                             or self.carry_innovation > 0)):
             raise ValueError(f"carry_radius must be >= 0 and carry_innovation > 0 or None, got "
                              f"{carry_radius!r} and {carry_innovation!r}")
+        self.settled_window_revolutions = float(settled_window_revolutions)
+        self.settled_radius = float(settled_radius)
+        if not (self.settled_window_revolutions >= 0 and self.settled_radius >= 0):
+            raise ValueError(f"settled_window_revolutions and settled_radius must be >= 0, got "
+                             f"{settled_window_revolutions!r} and {settled_radius!r}")
         self._carried: _Carried | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None
@@ -570,6 +591,17 @@ class TraceEstimator:
             est.status is not TraceStatus.OK else None
         return est
 
+    def _settled_frames(self, camera_pose: pin.SE3, omega: float) -> int:
+        """The newest frames, up to ``settled_window_revolutions`` at ``omega``, over which the
+        camera stayed within ``settled_radius`` of where it is now (0 when the settled window is
+        no longer than ``window_revolutions``)."""
+        if self.settled_window_revolutions <= self.window_revolutions:
+            return 0
+        cap = min(self._frames_for(omega, self.settled_window_revolutions), len(self.buffer))
+        away = np.flatnonzero(self.buffer.distances(camera_pose.translation, cap)
+                              > self.settled_radius)
+        return cap - (int(away[-1]) + 1 if away.size else 0)
+
     def _camera_stayed(self, camera_pose: pin.SE3, last: int) -> bool:
         """True if the camera stayed within ``still_radius`` of where it is over the newest
         ``last`` frames (their samples are then as good as uncompensated)."""
@@ -670,8 +702,9 @@ class TraceEstimator:
             if observed * slowest < 2 * math.pi * self.min_revolutions:
                 return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
-        if need < len(t):
-            t, xy = self._window(camera_pose, depth, need)
+        settled = self._settled_frames(camera_pose, omega)
+        if need < len(t) or len(t) < min(settled, len(self.buffer)):
+            t, xy = self._window(camera_pose, depth, max(need, settled))
             span = float(t[-1] - t[0])
         elif xy is None:
             t, xy = self._window(camera_pose, depth, last)

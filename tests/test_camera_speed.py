@@ -117,7 +117,7 @@ def test_the_cap_keeps_the_tumbling_rate_estimate(ur5: Arm) -> None:
     its first moves reached 0.8 m/s and the traces compensated across them sent ω from 1.0
     to 0.62-1.24 rad/s (the run then ended 340 mm off, or converged at 23.8 s: which of the two
     depended on the BLAS kernel's round-off); capped at the default 0.3 m/s, ω stays within
-    0.96-1.00 rad/s and the arm converges at 12.2 s."""
+    0.96-1.00 rad/s and the arm converges at 7.6 s (12.2 s with one-revolution fits at the goal)."""
     sc = make_scenario(ur5, target=grid_target(16), rate=1.0, standoff=0.4, seed=1, **FAR)
     log, m = sc.run(20.0, noise_px=0.5, seed=0, law="phase")
     free, _ = sc.run(8.0, noise_px=0.5, seed=0, law="phase", max_camera_speed=None)

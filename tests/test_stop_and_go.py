@@ -91,3 +91,16 @@ def test_move_frames_must_be_positive(panda: Arm) -> None:
     with pytest.raises(ValueError, match="move_frames"):
         VisualServo(sc.arm, sc.camera, sc.desired_pixels, law="classic", mode="stop_and_go",
                     move_frames=0)
+
+
+def test_each_cycle_fits_its_own_observation_uncompensated_on_one_window(panda: Arm) -> None:
+    """At rest nothing is compensated, and the settled window of continuous servoing is off:
+    a cycle fits the last window_revolutions of what it observed; both can be asked for."""
+    sc = near_scenario(panda)
+    for mode, compensate, settled in (("stop_and_go", False, 0.0), ("continuous", True, 3.0)):
+        servo = VisualServo(panda, sc.camera, sc.desired_pixels, 0.4, "phase", mode=mode)
+        traces = servo.law.traces  # type: ignore[attr-defined]
+        assert (traces.compensate, traces.settled_window_revolutions) == (compensate, settled)
+    servo = VisualServo(panda, sc.camera, sc.desired_pixels, 0.4, "phase", mode="stop_and_go",
+                        settled_window_revolutions=2.0)
+    assert servo.law.traces.settled_window_revolutions == 2.0  # type: ignore[attr-defined]

@@ -208,7 +208,9 @@ def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.Monkey
     """6 markers (two copies of the 3 circles, one copy half hidden), omega_markers=3: the search
     sees the 3 fully observed markers, and ω is still right."""
     rate = 0.8
-    est = TraceEstimator(6, FPS, omega_markers=3)
+    # (fits on one revolution: the still camera's settled window would make the fits' windows
+    # as long as the search's, which tells them apart below)
+    est = TraceEstimator(6, FPS, omega_markers=3, settled_window_revolutions=1.0)
     cam = pin.SE3.Identity()
     t = np.arange(0, 10.0, 1 / FPS)
     pts = circle_points(t, rate)
@@ -549,3 +551,59 @@ def test_an_untrusted_marker_takes_the_trusted_markers_depth_in_each_frame() -> 
     assert isinstance(depths, np.ndarray)
     np.testing.assert_array_equal(depths[~lost], trusted[~lost])
     np.testing.assert_allclose(depths[lost], 0.5)
+
+
+def _settling_run(seed: int = 4, **options: float) -> tuple[list[int], TrajectoryFit]:
+    """3 markers at 0.8 rad/s (1 rev = 236 frames) with 1 px of noise; the camera stands still,
+    moves 3 cm between 10 and 10.5 s, then stands still until 30 s. The frames each frame's fit
+    used (0 until trusted), by frame, and the last fit."""
+    rate = 0.8
+    t = np.arange(0, 30.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    rng = np.random.default_rng(seed)
+    est = TraceEstimator(3, FPS, carry=False, **options)  # type: ignore[arg-type]
+    frames = []
+    for i, ti in enumerate(t):
+        cam = pin.SE3(np.eye(3), np.array([0.06 * min(max(ti - 10.0, 0.0), 0.5), 0.0, 0.0]))
+        est.push(ti, project(pts[i], cam) + rng.normal(scale=1 / 600, size=(3, 2)), cam)
+        e = est.estimate(cam, 0.5)
+        frames.append(e.n_frames if e.status is TraceStatus.OK else 0)
+    assert e.fit is not None
+    return frames, e.fit
+
+
+def test_a_settled_camera_fits_the_frames_since_it_stopped() -> None:
+    rev = math.ceil(2 * math.pi / 0.8 * FPS)  # 236
+    frames, _ = _settling_run()
+    # still since the start: all of the history, more than one revolution
+    assert frames[270] == 271  # at 9 s
+    # 1.5 s after the move: the frames since are fewer than a revolution, which is the window
+    assert frames[360] == rev
+    # at the end: the 590 frames since the camera came within settled_radius (1 cm) of where it
+    # stopped, at 10.33 s (under the 3-revolution cap, 707)
+    assert frames[-1] == 590
+    short, _ = _settling_run(settled_window_revolutions=1.0)
+    assert {short[270], short[360], short[-1]} == {rev}
+
+
+def test_a_settled_window_averages_the_pixel_noise_out() -> None:
+    """Over the last 6 s, RMS error of the last fit against the true traces: 2.5 times the
+    samples should give 0.63 times the error; three seeds gave 0.60 (0.51-0.70)."""
+    tt = np.arange(24.0, 30.0, 0.1)
+    cam = pin.SE3(np.eye(3), np.array([0.03, 0.0, 0.0]))
+    true = np.stack([project(p, cam) for p in circle_points(tt, 0.8)], axis=1)
+    err = {}
+    for revs in (3.0, 1.0):
+        sq = 0.0
+        for seed in range(3):
+            fit = _settling_run(seed, settled_window_revolutions=revs)[1]
+            sq += float(np.mean((fit.predict(fit.phase_at(tt)) - true) ** 2))
+        err[revs] = math.sqrt(sq / 3)
+    assert err[3.0] < 0.8 * err[1.0], {r: e * 600 for r, e in err.items()}  # [px]
+
+
+@pytest.mark.parametrize("options", [{"settled_window_revolutions": -1.0},
+                                     {"settled_radius": -1e-3}, {"settled_radius": math.nan}])
+def test_bad_settled_window_options_are_rejected(options: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match="settled_window_revolutions and settled_radius must be"):
+        TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]

@@ -74,8 +74,8 @@ def test_classic_does_not_settle_on_a_tumbling_target(axis: str) -> None:
     """Classic IBVS chases the moving points (DESIGN §4): a proportional law behind points moving
     at a steady rate lags them, so the image error stays tens of pixels and the arm never comes
     to rest. (The pose modulo spin may still end near the desired one: within the camera speed
-    limit the chase about x co-rotates with the target, 2.4 mm from it modulo spin while the
-    joints move at up to 2.3 rad/s; uncapped it stayed 3-31 cm off.)"""
+    limit the chase about the oblique axis ended 5 mm from it modulo spin while the joints moved
+    at up to 2.2 rad/s; uncapped it stayed 3-31 cm off.)"""
     log, m = run("panda", axis, "classic")
     assert_safe(m)
     last_rev = log.t >= log.t[-1] - REV
