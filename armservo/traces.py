@@ -388,8 +388,20 @@ class TraceEstimator:
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
-        if fps <= 0 or omega_min <= 0 or window_revolutions <= 0 or max_window_s <= 0:
-            raise ValueError("fps, omega_min, window_revolutions and max_window_s must be > 0")
+        # (math.ceil and round of these size the buffer and the windows: inf or NaN would raise
+        # deep inside, at the first fit)
+        positive = {"fps": fps, "omega_min": omega_min, "window_revolutions": window_revolutions,
+                    "omega_window_revolutions": omega_window_revolutions,
+                    "max_window_s": max_window_s, "omega_update_s": omega_update_s,
+                    "global_search_s": global_search_s}
+        for name, v in positive.items():
+            if not 0 < v < math.inf:
+                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+        non_negative = {"min_window_s": min_window_s, "settled_radius": settled_radius,
+                        "settled_window_revolutions": settled_window_revolutions}
+        for name, v in non_negative.items():
+            if not 0 <= v < math.inf:
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
         self.k = int(k)
         self.fps = float(fps)
         self.model = model
@@ -424,9 +436,6 @@ class TraceEstimator:
                              f"{carry_radius!r} and {carry_innovation!r}")
         self.settled_window_revolutions = float(settled_window_revolutions)
         self.settled_radius = float(settled_radius)
-        if not (self.settled_window_revolutions >= 0 and self.settled_radius >= 0):
-            raise ValueError(f"settled_window_revolutions and settled_radius must be >= 0, got "
-                             f"{settled_window_revolutions!r} and {settled_radius!r}")
         self._carried: _Carried | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pinocchio as pin
@@ -602,8 +603,15 @@ def test_a_settled_window_averages_the_pixel_noise_out() -> None:
     assert err[3.0] < 0.8 * err[1.0], {r: e * 600 for r, e in err.items()}  # [px]
 
 
-@pytest.mark.parametrize("options", [{"settled_window_revolutions": -1.0},
-                                     {"settled_radius": -1e-3}, {"settled_radius": math.nan}])
-def test_bad_settled_window_options_are_rejected(options: dict[str, float]) -> None:
-    with pytest.raises(ValueError, match="settled_window_revolutions and settled_radius must be"):
-        TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
+@pytest.mark.parametrize("name, bad, rule", [
+    ("settled_window_revolutions", -1.0, ">= 0"), ("settled_window_revolutions", math.inf, ">= 0"),
+    ("settled_radius", -1e-3, ">= 0"), ("settled_radius", math.nan, ">= 0"),
+    ("min_window_s", -1.0, ">= 0"), ("window_revolutions", math.inf, "> 0"),
+    ("omega_window_revolutions", 0.0, "> 0"), ("max_window_s", math.nan, "> 0"),
+    ("omega_update_s", 0.0, "> 0"), ("global_search_s", math.inf, "> 0"),
+    ("omega_min", -0.1, "> 0")])
+def test_bad_window_options_are_rejected_naming_them(name: str, bad: float, rule: str) -> None:
+    with pytest.raises(ValueError, match=re.escape(f"{name} must be finite and {rule}, got {bad!r}")):
+        TraceEstimator(3, FPS, **{name: bad})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^fps must be finite and > 0"):
+        TraceEstimator(3, math.inf)
