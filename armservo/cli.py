@@ -364,7 +364,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "satellite mock-up's own square, any other count in "
                         f"{sw.MARKERS_RANGE[0]}-{sw.MARKERS_RANGE[1]} a grid of that many on "
                         "its front face")
-    p.add_argument("--seeds", type=int, default=1, help="seeds per grid point")
+    p.add_argument("--seeds", type=int, default=sw.DEFAULT_SEEDS,
+                   help="seeds per grid point: start poses and noise draws (default "
+                        f"{sw.DEFAULT_SEEDS}: with --samples, nearly every condition has its own "
+                        "start)")
     p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS, help="comma-separated laws")
     p.add_argument("--modes", type=_csv(str), default=MODES, help="comma-separated modes")
     p.add_argument("--samples", type=int, default=None,

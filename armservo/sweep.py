@@ -73,6 +73,12 @@ DEFAULT_AXES = ("x", "y", "z", "oblique")
 DEFAULT_RATES = (0.1, 0.3, 1.0, 2.0)
 DEFAULT_NOISES = (0.0, 1.0, 2.0)
 DEFAULT_OFFSETS = ("near", "far")
+#: Seeds per grid point. A seed is a start pose (drawn in its offset class) and the pixel noise;
+#: a condition's start depends on its robot, offset class and seed only. With one seed, the 48
+#: conditions drawn had one near and one far start per robot (the UR5's far one, near a wrist
+#: singularity, was the start of 4 of the phase law's 5 continuous failures); with 100 nearly
+#: every drawn condition has its own (43 starts among the default 48).
+DEFAULT_SEEDS = 100
 #: The satellite mock-up's own 4 markers (a square on its front face); any other count is a grid
 #: of that many over the face (:func:`~armservo.target.grid_target`, the benchmark's targets).
 SATELLITE_MARKERS = 4
@@ -139,7 +145,7 @@ class SweepPlan:
     noises: tuple[float, ...] = DEFAULT_NOISES
     offsets: tuple[str, ...] = DEFAULT_OFFSETS
     markers: tuple[int, ...] = DEFAULT_MARKERS
-    seeds: int = 1
+    seeds: int = DEFAULT_SEEDS
     laws: tuple[str, ...] = DEFAULT_LAWS
     modes: tuple[str, ...] = MODES
     samples: int | None = None

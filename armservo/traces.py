@@ -337,8 +337,8 @@ class TraceEstimator:
             law comparison's 15 s run at 13 mm and the edge-on satellite at 4.3 mm / 0.55°; with
             it all three are back at their refit figures. At the goal the innovation is the pixel
             noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous sweep of 48
-            runs (``armservo sweep --samples 48 --laws phase --modes continuous``): 40 successes
-            with 3 px (2 gained, none lost against never carrying, 38), 41 without the check (4
+            runs (``armservo sweep --samples 48 --seeds 1 --laws phase --modes continuous``): 40
+            successes with 3 px (2 gained, none lost against never carrying, 38), 41 without the check (4
             gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y moving. The
             differences are slow runs ending near the time limit, which this sweep does not
             separate.

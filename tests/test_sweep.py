@@ -30,7 +30,8 @@ from armservo.sweep import (
 #: The CI-sized subset: two conditions (both robots, two axes, high rates, noise) x every law x
 #: every mode, 8 s each.
 SUBSET = SweepPlan(robots=("panda", "ur5"), axes=("oblique", "x"), rates=(1.0, 2.0),
-                   noises=(2.0,), offsets=("far",), samples=2, sample_seed=3, duration=8.0)
+                   noises=(2.0,), offsets=("far",), seeds=1, samples=2, sample_seed=3,
+                   duration=8.0)
 
 
 @pytest.fixture(scope="module")
@@ -161,13 +162,20 @@ def test_classify_known_answers(metrics: Metrics, log: Any, expected: tuple[bool
 
 def test_sampling_is_seeded_and_without_replacement() -> None:
     full = SweepPlan().conditions()
-    assert len(full) == 2 * 4 * 4 * 3 * 2
+    assert len(full) == 2 * 4 * 4 * 3 * 2 * 100
     a = SweepPlan(samples=20, sample_seed=5).conditions()
     assert a == SweepPlan(samples=20, sample_seed=5).conditions()
     assert len({c.key for c in a}) == 20 and set(a) <= set(full)
     assert a != SweepPlan(samples=20, sample_seed=6).conditions()
-    assert SweepPlan(samples=10_000).conditions() == full
-    assert len(SweepPlan(seeds=3).conditions()) == 3 * len(full)
+    one = SweepPlan(seeds=1).conditions()
+    assert SweepPlan(seeds=1, samples=10_000).conditions() == one
+    assert len(SweepPlan(seeds=3).conditions()) == 3 * len(one)
+    # a start pose is a (robot, offset class, seed): by default nearly every drawn condition
+    # has its own (with one seed, 48 conditions had 4)
+    starts = {(c.robot, c.offset, c.seed) for c in SweepPlan(samples=48).conditions()}
+    assert len(starts) >= 40
+    assert len({(c.robot, c.offset, c.seed) for c in
+                SweepPlan(seeds=1, samples=48).conditions()}) == 4
 
 
 @pytest.mark.parametrize(("kw", "message"), [
@@ -220,7 +228,7 @@ def test_cli_bad_options_exit_2(argv: list[str], tmp_path: Path,
 
 def test_cli_sweep_prints_progress_and_tables(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["sweep", "--robots", "panda", "--axes", "z", "--rates", "2", "--noise", "0",
-                 "--offsets", "near", "--laws", "classic", "--duration", "3", "--out",
+                 "--offsets", "near", "--seeds", "1", "--laws", "classic", "--duration", "3", "--out",
                  str(tmp_path), "--no-plot"])
     assert code == 0
     out = capsys.readouterr().out
@@ -262,15 +270,15 @@ def test_an_error_run_is_recorded_and_summarised(monkeypatch: pytest.MonkeyPatch
 
 
 def test_marker_counts_are_a_factor_whose_default_keeps_the_old_keys() -> None:
-    # the satellite's own markers: the same draw and keys as before the factor existed, so the
-    # README's command finds every run of the published sweep done
+    # the satellite's own markers add nothing to the keys, so the README's command finds every
+    # run of the published sweep done (and sweeps made before the factor existed keep theirs)
     base = SweepPlan(samples=48)
     assert SweepPlan(markers=(4,), samples=48).conditions() == base.conditions()
     published, _ = load_records(Path(__file__).parents[1] / "docs" / "sweep" / "runs.jsonl")
     assert {run_key(*run) for run in base.runs()} == set(published)
     assert Condition("ur5", "z", 1.0, 2.0, "near", 3, 16).key == "ur5/z/1/2/near/3/16m"
     both = SweepPlan(robots=("panda",), axes=("z",), rates=(1.0,), noises=(0.0,),
-                     offsets=("near",), markers=(4, 16))
+                     offsets=("near",), markers=(4, 16), seeds=1)
     conds = both.conditions()
     assert [c.markers for c in conds] == [4, 16] and len({c.key for c in conds}) == 2
     assert sweep_target(4).name == "satellite-square" and sweep_target(4).k == 4
@@ -300,7 +308,7 @@ def test_cli_sweep_over_marker_counts(tmp_path: Path, capsys: pytest.CaptureFixt
 
     monkeypatch.setattr(sweep, "make_scenario", spy)
     code = main(["sweep", "--robots", "panda", "--axes", "z", "--rates", "2", "--noise", "0",
-                 "--offsets", "near", "--markers", "4,16", "--laws", "phase",
+                 "--offsets", "near", "--seeds", "1", "--markers", "4,16", "--laws", "phase",
                  "--modes", "continuous", "--duration", "2", "--workers", "1", "--out",
                  str(tmp_path), "--no-plot"])
     assert code == 0 and sorted(seen) == [4, 16]
