@@ -338,10 +338,10 @@ class TraceEstimator:
             it all three are back at their refit figures. At the goal the innovation is the pixel
             noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous sweep of 48
             runs (``armservo sweep --samples 48 --seeds 1 --laws phase --modes continuous``): 40
-            successes with 3 px (2 gained, none lost against never carrying, 38), 41 without the check (4
-            gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y moving. The
-            differences are slow runs ending near the time limit, which this sweep does not
-            separate.
+            successes with 3 px (2 gained, none lost against never carrying, 38), 41 without the
+            check (4 gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y
+            moving. The differences are slow runs ending near the time limit, which this sweep
+            does not separate.
         settled_window_revolutions: the trajectories are fitted on up to this many revolutions
             [rev] of the frames over which the camera stayed within ``settled_radius`` [m] of
             where it is now (at least ``window_revolutions`` in any case): samples from a
@@ -711,6 +711,8 @@ class TraceEstimator:
             if observed * slowest < 2 * math.pi * self.min_revolutions:
                 return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
+        # Shorter than the window at hand, or settled over more of the buffer than it holds (the
+        # ω search's window, or the history): take that many frames.
         settled = self._settled_frames(camera_pose, omega)
         if need < len(t) or len(t) < min(settled, len(self.buffer)):
             t, xy = self._window(camera_pose, depth, max(need, settled))
