@@ -236,7 +236,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         plan = SweepPlan(robots=args.robots, axes=args.axes, rates=args.rates, noises=args.noise,
                          offsets=args.offsets, markers=args.markers, seeds=args.seeds,
                          laws=args.laws, modes=args.modes, samples=args.samples,
-                         sample_seed=args.sample_seed, duration=args.duration)
+                         sample_seed=args.sample_seed, duration=args.duration, draw=args.draw)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     print(f"{len(plan.conditions())} conditions x {len(plan.laws)} laws x {len(plan.modes)} "
@@ -373,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=None,
                    help="draw this many conditions at random from the grid (default: all)")
     p.add_argument("--sample-seed", type=int, default=0, help="seed of that draw")
+    p.add_argument("--draw", choices=sw.DRAWS, default="balanced",
+                   help="balanced (default): each value of each factor in as many of the drawn "
+                        "conditions as the others; random: a plain draw (that of earlier "
+                        "versions)")
     p.add_argument("--duration", type=_positive, default=None,
                    help="simulated time per run [s] (default 5 revolutions, 30-180 s)")
     p.add_argument("--workers", type=int, default=2, help="worker processes")

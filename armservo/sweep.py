@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from armservo._blas import single_threaded_blas
 from armservo._io import check_out_dir, json_safe, mp_context
@@ -85,6 +86,10 @@ SATELLITE_MARKERS = 4
 DEFAULT_MARKERS = (SATELLITE_MARKERS,)
 #: Marker counts a plan may ask for (the phase law needs 3 trusted markers).
 MARKERS_RANGE = (3, 100)
+#: How ``samples`` conditions are drawn from the grid (see :attr:`SweepPlan.draw`).
+DRAWS = ("balanced", "random")
+#: Scans of the grid a balanced draw tries before it accepts one short of its quotas.
+_BALANCED_SCANS = 20
 
 
 def sweep_target(markers: int) -> RigidTarget:
@@ -136,6 +141,11 @@ class SweepPlan:
         laws, modes: the cells.
         samples: when given, that many conditions drawn at random (without replacement,
             seeded by ``sample_seed``) from the full factorial; else all of them.
+        draw: how they are drawn. ``"balanced"``: every value of every factor (robot, axis,
+            rate, noise, offset, markers) in as many of them as the others, to within one
+            (seeds are not a factor: any seed of a grid point will do); ``"random"``: a plain
+            draw, in which the default 48 of the 4 rates had 18 at 0.1 rad/s and 4 at 1 rad/s
+            (the sweeps published before the balanced draw; ``--draw random``).
         duration: simulated time per run [s]; default :func:`sweep_duration` of the rate.
     """
 
@@ -151,6 +161,7 @@ class SweepPlan:
     samples: int | None = None
     sample_seed: int = 0
     duration: float | None = None
+    draw: str = "balanced"
 
     def __post_init__(self) -> None:
         known = available_robots()
@@ -188,6 +199,8 @@ class SweepPlan:
         if self.samples is not None and (isinstance(self.samples, bool) or not (
                 isinstance(self.samples, int) and self.samples >= 1)):
             raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
+        if self.draw not in DRAWS:
+            raise ValueError(f"unknown draw {self.draw!r}; draws: {', '.join(DRAWS)}")
         if self.duration is not None and not (
                 isinstance(self.duration, int | float) and math.isfinite(self.duration)
                 and self.duration > 0):
@@ -202,8 +215,51 @@ class SweepPlan:
         if self.samples is None or self.samples >= len(grid):
             return grid
         rng = np.random.default_rng(self.sample_seed)
-        pick = np.sort(rng.choice(len(grid), size=self.samples, replace=False))
-        return [grid[i] for i in pick]
+        if self.draw == "random":
+            return [grid[i] for i in np.sort(rng.choice(len(grid), size=self.samples, replace=False))]
+        return [grid[i] for i in self._balanced_pick(grid, rng)]
+
+    def _balanced_pick(self, grid: Sequence[Condition], rng: np.random.Generator) -> list[int]:
+        """Indices (sorted) of ``samples`` grid conditions in which each value of each factor
+        appears ``samples / (its number of values)`` times, rounded either way.
+
+        The grid is scanned in a random order and a condition taken while each of its values
+        fits its factor's quota: ``floor(samples / values)`` for every value, one more for as
+        many values as the division leaves over. A scan can end short when a small grid has no
+        condition left that fits every quota (48 of the 192 with one seed: two scans in three);
+        then another order is tried, and after :data:`_BALANCED_SCANS` of them the fullest scan
+        is filled up from the conditions it left, in its order.
+        """
+        n = int(self.samples or 0)
+        columns = [(lambda c: c.robot, self.robots), (lambda c: c.axis, self.axes),
+                   (lambda c: c.rate, self.rates), (lambda c: c.noise, self.noises),
+                   (lambda c: c.offset, self.offsets), (lambda c: c.markers, self.markers)]
+        shares = [divmod(n, len(values)) for _, values in columns]  # (floor, values given one more)
+        rows = [tuple(get(c) for get, _ in columns) for c in grid]
+        best: tuple[NDArray[np.intp], NDArray[np.bool_], int] | None = None
+        for _ in range(_BALANCED_SCANS):
+            order = rng.permutation(len(grid))
+            taken = np.zeros(len(grid), dtype=bool)
+            counts: list[Counter[Any]] = [Counter() for _ in columns]
+            over = [0] * len(columns)  # values of each factor given one more
+            left = n
+            for i in order:
+                if not all(cnt[v] < lo or (cnt[v] == lo and o < extra) for cnt, v, (lo, extra), o
+                           in zip(counts, rows[i], shares, over, strict=True)):
+                    continue
+                taken[i] = True
+                for f, (cnt, v) in enumerate(zip(counts, rows[i], strict=True)):
+                    over[f] += cnt[v] == shares[f][0]
+                    cnt[v] += 1
+                left -= 1
+                if left == 0:
+                    return [int(i) for i in np.flatnonzero(taken)]
+            if best is None or left < best[2]:
+                best = order, taken, left
+        assert best is not None
+        order, taken, left = best
+        taken[order[~taken[order]][:left]] = True
+        return [int(i) for i in np.flatnonzero(taken)]
 
     def runs(self) -> list[tuple[Condition, str, str]]:
         """Every (condition, law, mode) of the plan."""

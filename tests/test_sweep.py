@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from armservo.cli import main
+from armservo.compare import AXES
 from armservo.metrics import Metrics
 from armservo.sweep import (
     REASONS,
@@ -178,6 +182,47 @@ def test_sampling_is_seeded_and_without_replacement() -> None:
                 SweepPlan(seeds=1, samples=48).conditions()}) == 4
 
 
+def _counts(conds: list[Condition], factor: str) -> list[int]:
+    return list(Counter(getattr(c, factor) for c in conds).values())
+
+
+@pytest.mark.parametrize("kw", [{}, {"seeds": 1}, {"markers": (4, 16, 64)}, {"sample_seed": 7}])
+def test_balanced_draw_gives_every_value_of_every_factor_its_share(kw: dict[str, Any]) -> None:
+    plan = SweepPlan(samples=48, **kw)
+    conds = plan.conditions()
+    assert conds == SweepPlan(samples=48, **kw).conditions()  # seeded
+    assert len({c.key for c in conds}) == 48 and set(conds) <= set(replace(plan, samples=None)
+                                                                  .conditions())
+    for factor, values in (("robot", 2), ("axis", 4), ("rate", 4), ("noise", 3), ("offset", 2),
+                           ("markers", len(plan.markers))):
+        assert sorted(_counts(conds, factor)) == [48 // values] * values, factor
+    # the plain draw, as earlier versions drew: 18 of the 48 at 0.1 rad/s, 4 at 1 rad/s
+    plain = SweepPlan(samples=48, draw="random", **kw).conditions()
+    if not kw:
+        assert Counter(c.rate for c in plain) == {0.1: 18, 0.3: 16, 1.0: 4, 2.0: 10}
+
+
+@settings(max_examples=40, deadline=None)
+@given(robots=st.sampled_from([("panda",), ("panda", "ur5")]),
+       axes=st.lists(st.sampled_from(list(AXES)), min_size=1, max_size=4, unique=True),
+       rates=st.lists(st.sampled_from([0.1, 0.3, 1.0, 2.0]), min_size=1, max_size=4, unique=True),
+       noises=st.lists(st.sampled_from([0.0, 1.0, 2.0]), min_size=1, max_size=3, unique=True),
+       seeds=st.integers(1, 3), samples=st.integers(1, 300), sample_seed=st.integers(0, 99))
+def test_balanced_draw_takes_distinct_grid_conditions_with_counts_within_one(
+        robots: tuple[str, ...], axes: list[str], rates: list[float], noises: list[float],
+        seeds: int, samples: int, sample_seed: int) -> None:
+    plan = SweepPlan(robots=robots, axes=tuple(axes), rates=tuple(rates), noises=tuple(noises),
+                     seeds=seeds, samples=samples, sample_seed=sample_seed)
+    grid = replace(plan, samples=None).conditions()
+    conds = plan.conditions()
+    assert len(conds) == min(samples, len(grid)) == len(set(conds)) and set(conds) <= set(grid)
+    assert conds == sorted(conds, key=grid.index)  # in the grid's order
+    if samples <= len(grid) // 2:  # (nearly all of a small grid cannot always be balanced)
+        for factor in ("robot", "axis", "rate", "noise", "offset"):
+            counts = _counts(conds, factor)
+            assert max(counts) - min(counts) <= 1, factor
+
+
 @pytest.mark.parametrize(("kw", "message"), [
     ({"robots": ("nao",)}, "unknown robot 'nao'"),
     ({"axes": ("w",)}, "unknown axis 'w'"),
@@ -203,6 +248,7 @@ def test_sampling_is_seeded_and_without_replacement() -> None:
     ({"markers": 16}, "markers must be a non-empty sequence"),
     ({"markers": ()}, "markers must be a non-empty sequence"),
     ({"markers": (16, 16)}, "markers must not repeat"),
+    ({"draw": "latin"}, "unknown draw 'latin'; draws: balanced, random"),
 ])
 def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError) as exc:
@@ -213,7 +259,7 @@ def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) ->
 @pytest.mark.parametrize("argv", [
     ["--rates", "3"], ["--robots", "nao"], ["--laws", "pid"], ["--modes", "x"], ["--seeds", "0"],
     ["--noise", "a"], ["--workers", "0"], ["--duration", "-2"], ["--markers", "1"],
-    ["--markers", "4.5"],
+    ["--markers", "4.5"], ["--draw", "latin"],
 ])
 def test_cli_bad_options_exit_2(argv: list[str], tmp_path: Path,
                                 capsys: pytest.CaptureFixture[str]) -> None:
