@@ -73,6 +73,13 @@ def _outliers(residual: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool
     return valid & (residual > limit)
 
 
+#: Depth search (``TraceEstimator(depth_search=True)``): the relative fit improvement a
+#: neighbouring scale must bring to be taken, the smallest step, and the range of the scale.
+_DEPTH_GAIN = 0.01
+_DEPTH_MIN_STEP = 1.02
+_DEPTH_RANGE = (0.25, 4.0)
+
+
 class TraceBuffer:
     """Ring buffer of the last ``capacity`` frames: timestamps, normalised points, camera poses.
 
@@ -356,6 +363,29 @@ class TraceEstimator:
             5 revolutions 60 too. At 0.3 rad/s (32 runs) the same 27 converged, ending at a
             median 0.73 instead of 2.26 mm.
         settled_radius: see ``settled_window_revolutions`` [m].
+        depth_search: at every ω update, estimate the depth the stored samples are compensated
+            with (:attr:`depth_scale` x Ẑ) from the images: the window is fitted with the
+            scale at ``1 / depth_step``, 1 and ``depth_step`` times the current one, and the
+            scale whose compensated samples the trajectories explain best is kept (a pattern
+            search: the step shrinks towards 1.02 while the current scale wins, grows back to
+            ``depth_step`` when a neighbour wins by more than 1 %). Samples taken from a camera
+            that moved are compensated wrongly by a wrong depth, so the fit's residual tells
+            the depth where the camera moved; where it did not, the three fits are alike and
+            the scale stays (nor is it searched while the camera stays within ``still_radius``
+            over the window). Ẑ (the standoff of the desired view) is the true depth only at
+            the goal: from the far starts the target is at 0.6-0.76 m, and the UR5's approach refits
+            missed their own newest frame by 7.3 px (median; p90 27 px) against 0.9 px with the
+            true depth (``armservo bench``'s approach case, 4 markers); with the search 1.7 px
+            (p90 9.7). Phase/continuous runs (``armservo sweep ... --laws phase --modes
+            continuous``): 16 far starts at 0.1 rad/s (``--rates 0.1 --noise 1 --offsets far
+            --seeds 2``) 12 converged instead of 9 (none lost); the default sweep's 48 and 64
+            at 1-2 rad/s (``--rates 1,2 --noise 1,2 --offsets near,far --seeds 1``) as many
+            either way (48; 60, 3 gained, 3 lost); on_ellipse/continuous, whose fixed points
+            form a family, 15 of the 48 instead of 20 (3 gained, 8 lost). Uncapped
+            (``max_camera_speed=None``), the UR5 16-marker far start kept ω within 1.00-1.09
+            instead of 0.77-1.15 rad/s and converged at 8.3 instead of 13.0 s. Continuous
+            servoing only (it needs compensation).
+        depth_step: the largest step of that search (> 1).
     """
 
     def __init__(
@@ -385,6 +415,8 @@ class TraceEstimator:
         carry_innovation: float | None = 0.005,
         settled_window_revolutions: float = 3.0,
         settled_radius: float = 0.01,
+        depth_search: bool = True,
+        depth_step: float = 1.25,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
@@ -436,6 +468,12 @@ class TraceEstimator:
                              f"{carry_radius!r} and {carry_innovation!r}")
         self.settled_window_revolutions = float(settled_window_revolutions)
         self.settled_radius = float(settled_radius)
+        if not 1 < depth_step < math.inf:
+            raise ValueError(f"depth_step must be finite and > 1, got {depth_step!r}")
+        self.depth_search = bool(depth_search) and self.compensate
+        self.depth_step = float(depth_step)
+        self.depth_scale = 1.0  # Ẑ's factor: the compensation's depth is depth_scale x Ẑ
+        self._depth_step = self.depth_step
         self._carried: _Carried | None = None
         self._omega: float | None = None
         self._omega_hint: float | None = None
@@ -456,6 +494,7 @@ class TraceEstimator:
         self._fit_prev = None
         self._ref_phase = None
         self._carried = None
+        self.depth_scale, self._depth_step = 1.0, self.depth_step
 
     def clear_samples(self) -> None:
         """Forget the samples; the rate estimate becomes a mere hint for the next search, so the
@@ -583,7 +622,8 @@ class TraceEstimator:
         return None
 
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
-        """Fit the traces as seen from ``camera_pose`` (the current camera).
+        """Fit the traces as seen from ``camera_pose`` (the current camera); ``depth`` is Ẑ [m],
+        which the compensation takes times :attr:`depth_scale` (see ``depth_search``).
 
         Until ω is trusted, the search over the whole (growing) history runs every
         ``omega_update_s`` only, as once ω is known: between searches the last untrusted
@@ -595,7 +635,7 @@ class TraceEstimator:
             t = self.buffer.times()  # until ω is known the window is the whole history
             return replace(self._pending, n_frames=len(t), span_s=float(t[-1] - t[0]))
         self._since_search = 0
-        est = self._estimate(camera_pose, depth)
+        est = self._estimate(camera_pose, depth * self.depth_scale)
         self._pending = est if self._omega is None and not self._still and \
             est.status is not TraceStatus.OK else None
         return est
@@ -714,13 +754,20 @@ class TraceEstimator:
         # Shorter than the window at hand, or settled over more of the buffer than it holds (the
         # ω search's window, or the history): take that many frames.
         settled = self._settled_frames(camera_pose, omega)
-        if need < len(t) or len(t) < min(settled, len(self.buffer)):
-            t, xy = self._window(camera_pose, depth, max(need, settled))
+        frames = max(need, settled)
+        # (the depth is observable only in samples from a camera that moved)
+        if self.depth_search and self._since_local == 0 and self._omega is not None \
+                and not self._camera_stayed(camera_pose, min(frames, len(self.buffer))):
+            t, fit, depth = self._search_depth(camera_pose, depth, frames, omega)
             span = float(t[-1] - t[0])
-        elif xy is None:
-            t, xy = self._window(camera_pose, depth, last)
-        fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
-                               min_coverage=self.min_coverage, still_tol=self.still_tol)
+        else:
+            if need < len(t) or len(t) < min(settled, len(self.buffer)):
+                t, xy = self._window(camera_pose, depth, frames)
+                span = float(t[-1] - t[0])
+            elif xy is None:
+                t, xy = self._window(camera_pose, depth, last)
+            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
         valid = fit.valid & ~_outliers(fit.residual, fit.valid)
         if int(valid.sum()) < self.min_markers:
             covered = float(np.max(fit.coverage)) if fit.coverage.size else 0.0
@@ -736,6 +783,35 @@ class TraceEstimator:
                 TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False),
                 camera_pose.copy(), depth)
         return TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span)
+
+    def _search_depth(self, camera_pose: pin.SE3, depth: float, frames: int, omega: float
+                      ) -> tuple[FloatArray, TrajectoryFit, float]:
+        """One step of the depth search (see ``depth_search``) on the newest ``frames``: the
+        times, the fit and the depth [m] of the scale kept."""
+        step = self._depth_step
+        tried = []
+        for factor in (1.0, 1.0 / step, step):
+            t, xy = self._window(camera_pose, depth * factor, frames)
+            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
+            tried.append((factor, fit))
+        # the markers every fit trusts, each weighing the same in the comparison
+        use = np.logical_and.reduce([f.valid & ~_outliers(f.residual, f.valid) for _, f in tried])
+        if int(np.count_nonzero(use)) < self.min_markers:
+            return t, tried[0][1], depth
+        res = [float(np.mean(f.residual[use] ** 2)) for _, f in tried]
+        best = int(np.argmin(res))
+        if best == 0 or res[best] > (1.0 - _DEPTH_GAIN) * res[0]:
+            self._depth_step = max(_DEPTH_MIN_STEP, math.sqrt(step))
+            best = 0
+        else:
+            self._depth_step = min(self.depth_step, step * step)
+        factor, fit = tried[best]
+        scale = min(max(self.depth_scale * factor, _DEPTH_RANGE[0]), _DEPTH_RANGE[1])
+        if scale != self.depth_scale * factor:  # clipped: that fit's depth is not the scale's
+            return t, tried[0][1], depth
+        self.depth_scale = scale
+        return t, fit, depth * factor
 
     def _near(self, carried: _Carried, camera_pose: pin.SE3) -> bool:
         """True if the camera is within ``carry_radius`` of where the carried fit was made."""

@@ -114,10 +114,12 @@ def test_a_held_frame_is_not_scaled(scene: Scenario) -> None:
 
 def test_the_cap_keeps_the_tumbling_rate_estimate(ur5: Arm) -> None:
     """The UR5's far start with 16 markers spinning at 1 rad/s (the benchmark's case): uncapped,
-    its first moves reached 0.8 m/s and the traces compensated across them sent ω from 1.0
-    to 0.62-1.24 rad/s (the run then ended 340 mm off, or converged at 23.8 s: which of the two
-    depended on the BLAS kernel's round-off); capped at the default 0.3 m/s, ω stays within
-    0.96-1.00 rad/s and the arm converges at 7.6 s (12.2 s with one-revolution fits at the goal)."""
+    its first moves reach 0.8 m/s, and the traces compensated across them send ω to 0.997-1.093
+    rad/s (converged at 8.3 s); capped at the default 0.3 m/s, ω stays within 0.99-1.02 rad/s
+    and the arm converges at 7.2 s. Before the depth search (``depth_search=False``: samples
+    compensated with Ẑ = 0.4 m, the target being at 0.6 m) ω went to 0.77-1.15 rad/s uncapped
+    (converged at 13.0 s; earlier code ended 340 mm off or at 23.8 s, by the BLAS kernel's
+    round-off) and 0.96-1.00 capped (7.6 s)."""
     sc = make_scenario(ur5, target=grid_target(16), rate=1.0, standoff=0.4, seed=1, **FAR)
     log, m = sc.run(20.0, noise_px=0.5, seed=0, law="phase")
     free, _ = sc.run(8.0, noise_px=0.5, seed=0, law="phase", max_camera_speed=None)
@@ -127,7 +129,14 @@ def test_the_cap_keeps_the_tumbling_rate_estimate(ur5: Arm) -> None:
         print(f"\n{name}: ω over the acting ticks {min(omega[name]):.3f}-{max(omega[name]):.3f} "
               f"rad/s, max camera speed {speeds(run)[0].max():.3f} m/s")
     assert min(omega["capped"]) >= 0.95 and max(omega["capped"]) <= 1.05
-    assert max(omega["uncapped"]) > 1.1  # the runaway's onset, on either BLAS kernel
+    def drift(w: list[float]) -> float:
+        return max(abs(v - 1.0) for v in w)  # [rad/s] from the true rate
+
+    assert drift(omega["uncapped"]) > 2 * drift(omega["capped"])
+    # the depth the traces compensate with: farther than Ẑ = 0.4 m while the target is (0.47 m
+    # at 3 s), Ẑ again at the goal, whose view is the desired one
+    depth = [o.info["depth"] for o in log.outputs if o.status is ServoStatus.OK]
+    assert max(depth) > 0.44 and abs(depth[-1] - 0.4) < 0.01
     assert speeds(free)[0].max() > 0.6 and speeds(log)[0].max() <= 0.3 * 1.05
     assert m.convergence_time_s is not None and m.convergence_time_s <= 16.0
     assert m.translation_error_mm < 2.0 and m.rotation_error_deg < 0.3

@@ -609,9 +609,65 @@ def test_a_settled_window_averages_the_pixel_noise_out() -> None:
     ("min_window_s", -1.0, ">= 0"), ("window_revolutions", math.inf, "> 0"),
     ("omega_window_revolutions", 0.0, "> 0"), ("max_window_s", math.nan, "> 0"),
     ("omega_update_s", 0.0, "> 0"), ("global_search_s", math.inf, "> 0"),
-    ("omega_min", -0.1, "> 0")])
+    ("omega_min", -0.1, "> 0"), ("depth_step", 1.0, "> 1"), ("depth_step", math.inf, "> 1")])
 def test_bad_window_options_are_rejected_naming_them(name: str, bad: float, rule: str) -> None:
     with pytest.raises(ValueError, match=re.escape(f"{name} must be finite and {rule}, got {bad!r}")):
         TraceEstimator(3, FPS, **{name: bad})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^fps must be finite and > 0"):
         TraceEstimator(3, math.inf)
+
+
+def _depth_run(search: bool, true_depth: float = 0.6, guess: float = 0.4
+               ) -> tuple[TraceEstimator, list[TraceStatus], list[float]]:
+    """3 markers at 1 rad/s about 0.6 m away, 0.5 px of noise, compensated with Ẑ = 0.4 m: the
+    camera stands still while ω is found (0.75 rev, 4.7 s), then moves sideways at 4 cm/s from
+    6 to 10 s and back until 14 s. The estimator and, every frame from 8 s, the status and the
+    fit's miss of the true newest image [px] (NaN without a fit)."""
+    rate = 1.0
+    t = np.arange(0, 14.0, 1 / FPS)
+    pts = circle_points(t, rate, depth=true_depth)
+    rng = np.random.default_rng(2)
+    est = TraceEstimator(3, FPS, depth_search=search)
+    statuses, miss = [], []
+    for i, ti in enumerate(t):
+        x = 0.04 * (min(max(ti - 6.0, 0.0), 4.0) - max(ti - 10.0, 0.0))
+        cam = pin.SE3(np.eye(3), np.array([x, 0.0, 0.0]))
+        true = project(pts[i], cam)
+        est.push(ti, true + rng.normal(scale=0.5 / 600, size=(3, 2)), cam)
+        e = est.estimate(cam, guess)
+        if ti >= 8.0:
+            statuses.append(e.status)
+            d = e.fit.predict(e.fit.phase_at(ti))[:, 0] - true if e.fit is not None else np.nan
+            miss.append(600 * float(np.sqrt(np.mean(d ** 2))))
+    return est, statuses, miss
+
+
+def test_the_depth_search_finds_the_depth_from_a_moving_camera() -> None:
+    """Ẑ (0.4 m) is 2/3 of the true depth; while the camera moves, the search brings the
+    compensation's depth to the markers' (mean orbit depths 0.60-0.62 m) within a second, and
+    the fits, of samples compensated with it, explain the newest frame to the pixel noise.
+    Without it the samples compensated with 0.4 m stray ever farther as the camera moves (fit
+    residuals 6-190 px), and one marker after another is distrusted."""
+    est, statuses, miss = _depth_run(search=True)
+    assert 0.58 < 0.4 * est.depth_scale < 0.64, est.depth_scale
+    assert set(statuses) == {TraceStatus.OK} and np.median(miss) < 1.0, np.median(miss)
+    fixed, statuses_fixed, miss_fixed = _depth_run(search=False)
+    assert fixed.depth_scale == 1.0
+    assert TraceStatus.TOO_FEW in statuses_fixed and np.nanmedian(miss_fixed) > 5.0
+    est.reset()
+    assert est.depth_scale == 1.0
+
+
+def test_the_depth_search_leaves_the_depth_where_the_camera_did_not_move() -> None:
+    """From a still camera the depth is not observable: every compensated window is the raw one
+    (and in stop-and-go servoing, which does not compensate, the search is off)."""
+    t = np.arange(0, 10.0, 1 / FPS)
+    pts = circle_points(t, 1.0, depth=0.6)
+    rng = np.random.default_rng(3)
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3(np.eye(3), np.array([0.01, 0.0, 0.0]))
+    for i, ti in enumerate(t):
+        est.push(ti, project(pts[i], cam) + rng.normal(scale=1 / 600, size=(3, 2)), cam)
+        assert est.estimate(cam, 0.4).status in (TraceStatus.WAITING, TraceStatus.OK)
+    assert est.depth_scale == 1.0
+    assert TraceEstimator(3, FPS).depth_search and not TraceEstimator(3, FPS, compensate=False).depth_search

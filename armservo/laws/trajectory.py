@@ -65,7 +65,9 @@ class TrajectoryLaw(ErrorLaw):
         k = inp.xy.shape[0]
         info: dict[str, Any] = {"omega": est.omega, "trace_status": est.status.value,
                                 "n_frames": est.n_frames, "window_s": est.span_s,
-                                "fit": est.fit, "valid": est.valid, "refitted": est.refitted}
+                                "fit": est.fit, "valid": est.valid, "refitted": est.refitted,
+                                # the depth the traces are compensated with [m]
+                                "depth": tr.depth_scale * inp.depth}
         if est.status is TraceStatus.STILL:
             return self._still(inp, est, info)
         if est.status is not TraceStatus.OK or est.fit is None:
