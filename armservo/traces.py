@@ -344,11 +344,11 @@ class TraceEstimator:
             law comparison's 15 s run at 13 mm and the edge-on satellite at 4.3 mm / 0.55°; with
             it all three are back at their refit figures. At the goal the innovation is the pixel
             noise and model error (median 0.8 px with 0.5 px noise). Phase/continuous sweep of 48
-            runs (``armservo sweep --samples 48 --seeds 1 --laws phase --modes continuous``): 40
-            successes with 3 px (2 gained, none lost against never carrying, 38), 41 without the
-            check (4 gained, 1 lost); 8 px also gave 39-41 but left ``on_ellipse`` about y
-            moving. The differences are slow runs ending near the time limit, which this sweep
-            does not separate.
+            runs (``armservo sweep --samples 48 --seeds 1 --draw random --laws phase --modes
+            continuous``): 40 successes with 3 px (2 gained, none lost against never carrying,
+            38), 41 without the check (4 gained, 1 lost); 8 px also gave 39-41 but left
+            ``on_ellipse`` about y moving. The differences are slow runs ending near the time
+            limit, which this sweep does not separate.
         settled_window_revolutions: the trajectories are fitted on up to this many revolutions
             [rev] of the frames over which the camera stayed within ``settled_radius`` [m] of
             where it is now (at least ``window_revolutions`` in any case): samples from a
@@ -364,27 +364,30 @@ class TraceEstimator:
             median 0.73 instead of 2.26 mm.
         settled_radius: see ``settled_window_revolutions`` [m].
         depth_search: at every ω update, estimate the depth the stored samples are compensated
-            with (:attr:`depth_scale` x Ẑ) from the images: the window is fitted with the
-            scale at ``1 / depth_step``, 1 and ``depth_step`` times the current one, and the
-            scale whose compensated samples the trajectories explain best is kept (a pattern
-            search: the step shrinks towards 1.02 while the current scale wins, grows back to
-            ``depth_step`` when a neighbour wins by more than 1 %). Samples taken from a camera
-            that moved are compensated wrongly by a wrong depth, so the fit's residual tells
-            the depth where the camera moved; where it did not, the three fits are alike and
-            the scale stays (nor is it searched while the camera stays within ``still_radius``
-            over the window). Ẑ (the standoff of the desired view) is the true depth only at
-            the goal: from the far starts the target is at 0.6-0.76 m, and the UR5's approach refits
-            missed their own newest frame by 7.3 px (median; p90 27 px) against 0.9 px with the
-            true depth (``armservo bench``'s approach case, 4 markers); with the search 1.7 px
-            (p90 9.7). Phase/continuous runs (``armservo sweep ... --laws phase --modes
+            with (:attr:`depth_scale` x Ẑ) from the images: the window is fitted with the scale at
+            ``1 / depth_step``, 1 and ``depth_step`` times the current one, and the scale whose
+            compensated samples the trajectories explain best is kept (a pattern search: the step
+            shrinks towards 1.02 while the current scale wins, grows back to ``depth_step`` when a
+            neighbour wins by more than 1 %). Samples taken from a camera that moved are
+            compensated wrongly by a wrong depth, so the fit's residual tells the depth where the
+            camera moved; where it did not, the three fits are alike and the scale stays. Nor is
+            it searched while the camera stays within ``settled_radius`` over the window (at the
+            goal: there two more fits of the settled window at every ω update put the 64-marker
+            goal ticks' p90 at 14.9 ms instead of 9.9 ms, ``armservo bench`` minutes apart). Ẑ
+            (the standoff of the desired view) is the true depth only at the goal: from the far
+            starts the target is at 0.6-0.76 m, and the UR5's approach refits missed their own
+            newest frame by 7.3 px (median; p90 27 px) against 0.9 px with the true depth
+            (``armservo bench``'s approach case, 4 markers); with the search 1.7 px (p90 9.7). It
+            costs two more compensated fits per ω update while the camera moves (approach p90
+            1.7-1.9x). Phase/continuous runs (``armservo sweep ... --laws phase --modes
             continuous``): 16 far starts at 0.1 rad/s (``--rates 0.1 --noise 1 --offsets far
-            --seeds 2``) 12 converged instead of 9 (none lost); the default sweep's 48 and 64
-            at 1-2 rad/s (``--rates 1,2 --noise 1,2 --offsets near,far --seeds 1``) as many
-            either way (48; 60, 3 gained, 3 lost); on_ellipse/continuous, whose fixed points
-            form a family, 15 of the 48 instead of 20 (3 gained, 8 lost). Uncapped
+            --seeds 2``) 12 converged instead of 9 (none lost); the default sweep's 48 all either
+            way; 64 at 1-2 rad/s (``--rates 1,2 --noise 1,2 --offsets near,far --seeds 1``) 59
+            instead of 60 (3 gained, 4 lost); on_ellipse/continuous, whose fixed points form a
+            family, 15 of the 48 instead of 20 (3 gained, 8 lost). Uncapped
             (``max_camera_speed=None``), the UR5 16-marker far start kept ω within 1.00-1.09
-            instead of 0.77-1.15 rad/s and converged at 8.3 instead of 13.0 s. Continuous
-            servoing only (it needs compensation).
+            instead of 0.77-1.15 rad/s and converged at 8.3 instead of 13.0 s. Continuous servoing
+            only (it needs compensation).
         depth_step: the largest step of that search (> 1).
     """
 
@@ -651,11 +654,13 @@ class TraceEstimator:
                               > self.settled_radius)
         return cap - (int(away[-1]) + 1 if away.size else 0)
 
-    def _camera_stayed(self, camera_pose: pin.SE3, last: int) -> bool:
-        """True if the camera stayed within ``still_radius`` of where it is over the newest
-        ``last`` frames (their samples are then as good as uncompensated)."""
+    def _camera_stayed(self, camera_pose: pin.SE3, last: int, radius: float | None = None
+                       ) -> bool:
+        """True if the camera stayed within ``radius`` [m] (default ``still_radius``: the
+        samples are then as good as uncompensated) of where it is over the newest ``last``
+        frames."""
         return float(np.max(self.buffer.distances(camera_pose.translation, last))) \
-            <= self.still_radius
+            <= (self.still_radius if radius is None else radius)
 
     def _omega_subset(self, last: int | None) -> NDArray[np.intp] | None:
         """The ``omega_markers`` markers (sorted indices) seen in the most of the newest
@@ -755,9 +760,11 @@ class TraceEstimator:
         # ω search's window, or the history): take that many frames.
         settled = self._settled_frames(camera_pose, omega)
         frames = max(need, settled)
-        # (the depth is observable only in samples from a camera that moved)
+        # The depth is observable only in samples from a camera that moved, and matters only
+        # there: once the camera has settled over the window (the goal), the scale is kept.
         if self.depth_search and self._since_local == 0 and self._omega is not None \
-                and not self._camera_stayed(camera_pose, min(frames, len(self.buffer))):
+                and not self._camera_stayed(camera_pose, min(frames, len(self.buffer)),
+                                            self.settled_radius):
             t, fit, depth = self._search_depth(camera_pose, depth, frames, omega)
             span = float(t[-1] - t[0])
         else:
