@@ -231,11 +231,10 @@ class SweepPlan:
         is filled up from the conditions it left, in its order.
         """
         n = int(self.samples or 0)
-        columns = [(lambda c: c.robot, self.robots), (lambda c: c.axis, self.axes),
-                   (lambda c: c.rate, self.rates), (lambda c: c.noise, self.noises),
-                   (lambda c: c.offset, self.offsets), (lambda c: c.markers, self.markers)]
+        # (each factor: a Condition attribute, and the plan attribute of its values)
+        columns = [(f, getattr(self, attr)) for f, (attr, _, _) in _FACTOR_TABLES.items()]
         shares = [divmod(n, len(values)) for _, values in columns]  # (floor, values given one more)
-        rows = [tuple(get(c) for get, _ in columns) for c in grid]
+        rows = [tuple(getattr(c, f) for f, _ in columns) for c in grid]
         best: tuple[NDArray[np.intp], NDArray[np.bool_], int] | None = None
         for _ in range(_BALANCED_SCANS):
             order = rng.permutation(len(grid))
