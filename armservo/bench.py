@@ -5,10 +5,12 @@ satellite mock-up, then times ``VisualServo.step`` over many ticks in one of two
 (:data:`REGIMES`): ``approach`` (from the moment the traces are trusted, the arm converging) and
 ``goal`` (from the moment the desired view is held, the arm following the spin). As by default,
 the traces carry their fit between ω updates while it explains the images
-(``TraceEstimator(carry=True)``), which they can do mostly at the goal, where the camera barely
-moves; ``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full
+(``TraceEstimator(carry=True)``), which they can do as it is where the camera barely moves (the
+goal), and otherwise with the frames since folded into its orbits (``fold=True``);
+``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full
 step is timed as it runs; its stages (camera kinematics, ego-motion compensation, the ω search,
-the trajectory fits, the error law, and the QP cost and solve) on a replay of the same frames,
+the trajectory fits, the fold, the error law, and the QP cost and solve) on a replay of the
+same frames,
 through timing wrappers installed only for that (see :func:`run_case`). Reports median / p90 /
 p99 [ms].
 
@@ -53,8 +55,8 @@ from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solver
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
 
-STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "error_law", "qp_cost",
-          "qp_solve")
+STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "fold", "error_law",
+          "qp_cost", "qp_solve")
 #: Backends benchmarked by default, those installed (osqp always is).
 DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
 #: Timing regimes: ``approach`` from the first tick the servo acts (traces trusted) until the
@@ -127,7 +129,8 @@ class BenchResult:
     reached the goal sooner), ``qp_failed`` the QP solves of the timed ticks that failed (the
     servo then decelerates instead of following the backend), ``qp_detail`` the backend's
     status texts,
-    ``carried`` the timed ticks whose fit was carried rather than refitted, ``start_s`` the
+    ``carried`` the timed ticks whose fit was carried rather than refitted (``folded`` those
+    of them with the frames since folded in), ``start_s`` the
     simulated time [s] at which timing started, ``held`` whether the goal regime found the
     desired view held (False: it timed after :data:`GOAL_WAIT_S` anyway; True in the approach
     regime), ``pink`` the pink reference timed in blocks between this case's steps (None
@@ -143,6 +146,7 @@ class BenchResult:
     start_s: float = 0.0
     pink: PinkResult | None = None
     held: bool = True
+    folded: int = 0
 
     @property
     def qp_backend(self) -> int:
@@ -154,7 +158,8 @@ class BenchResult:
         return {"case": asdict(self.case), "ticks": self.ticks,
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
                 "qp_failed": self.qp_failed, "qp_detail": dict(self.qp_detail),
-                "qp_backend": self.qp_backend, "carried": self.carried, "start_s": self.start_s,
+                "qp_backend": self.qp_backend, "carried": self.carried,
+                "folded": self.folded, "start_s": self.start_s,
                 "held": self.held,
                 "pink": None if self.pink is None else self.pink.as_dict()}
 
@@ -262,6 +267,8 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
         (traces_mod.TraceBuffer, "compensated", "compensation"),
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
+        (traces_mod, "ray_sums", "fold"),
+        (traces_mod, "orbits_from_rays", "fold"),
         (phase_mod, "phase_task", "error_law"),
         (servo_mod, "task_cost", "qp_cost"),
         (QPSolver, "solve", "qp_solve"),
@@ -391,7 +398,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
     replay = make_servo()
     per_stage: dict[str, list[float]] = defaultdict(list)
     qp_results: list[QPResult] = []
-    carried = 0
+    carried = folded = 0
     for j, (t, qj, px) in enumerate(frames):
         if j < start:
             replay.step(t, qj, px)
@@ -404,12 +411,13 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         for s in STAGES:
             per_stage[s].append(log[s])
         carried += out.info.get("refitted") is False
+        folded += out.info.get("folded") is True
 
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
     stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
     return BenchResult(case, len(steps), stats, failed, dict(details), carried, start * servo.dt,
-                       None if pink is None else pink.result(pink_from), goal_held)
+                       None if pink is None else pink.result(pink_from), goal_held, folded)
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -606,7 +614,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
     head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "carry", "step median",
-            "p90", "p99", "mean", *STAGES, "carried", "QP backend", "QP failed"]
+            "p90", "p99", "mean", *STAGES, "carried", "folded", "QP backend", "QP failed"]
     rows = []
     for r in results:
         c = r.case
@@ -617,6 +625,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
                      c.regime if r.held else f"{c.regime}, not held", carry,
                      f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
                      *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
+                     f"{r.folded}/{r.ticks}",
                      f"{r.qp_backend}/{sum(r.qp_detail.values())}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
@@ -624,7 +633,8 @@ def format_table(results: Sequence[BenchResult]) -> str:
             "the fit is carried: amortised); regime: approach (timed from the first tick the "
             "servo acts until the view is held: the arm converging) or goal (timed once the "
             "desired view is held); carried: ticks whose fit was carried, not refitted, out "
-            "of the ticks timed; QP backend: solves with active bounds, sent to "
+            "of the ticks timed; folded: those of them with the frames since folded into the "
+            "carried orbits; QP backend: solves with active bounds, sent to "
             "the backend (the others are the unconstrained minimiser, within the bounds); "
             "QP failed: solves whose result the QP guard rejected (the arm then "
             "decelerates); \"not held\": timed after the goal regime's wait without the "

@@ -32,6 +32,13 @@ from armservo.fits import (
     still_markers,
     trajectory_point,
 )
+from armservo.orbits import (
+    orbits_from_rays,
+    orbits_in_camera,
+    ray_sums,
+    reference_depths,
+    world_orbits,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -194,55 +201,6 @@ class TraceBuffer:
         return out
 
 
-def _reference_depths(params: FloatArray, ref_phase: float | None) -> FloatArray:
-    """Homogeneous depths (k,) ``w = H[2]·[cos τ, sin τ, 1]`` of projective trajectories (k, 3, 3)
-    at the reference phase τ [rad] (None: ``H[2, 2]``, the mean over the orbit)."""
-    h3 = params[:, 2, :]
-    if ref_phase is None:
-        return h3[:, 2]
-    return h3[:, 0] * math.cos(ref_phase) + h3[:, 1] * math.sin(ref_phase) + h3[:, 2]
-
-
-def _rotate(R: FloatArray, M: FloatArray) -> FloatArray:
-    """``R @ M[i]`` for every i (k, 3, 3), a new C-contiguous array: one (3, 3) @ (3, 3k)
-    product instead of k stacked ones (the same bits, at a third of the time with 64 markers)."""
-    k = M.shape[0]
-    RM = R @ M.transpose(1, 0, 2).reshape(3, 3 * k)
-    return np.ascontiguousarray(RM.reshape(3, k, 3).transpose(1, 0, 2))
-
-
-def world_orbits(fit: TrajectoryFit, camera_pose: pin.SE3, depth: float | FloatArray,
-                 ref_phase: float | None) -> FloatArray:
-    """The 3D orbits (k, 3, 3) [m] of a projective fit made in camera ``camera_pose``.
-
-    A projective trajectory ``x̃(φ) ≃ H u(φ)``, ``u = [cos φ, sin φ, 1]ᵀ``, is the image of the
-    circle ``X_c(φ) = s H u(φ)`` for some scale s: its homogeneous depth ``w = H[2]·u`` is the
-    marker's depth up to s. With the depth [m] (scalar or (k,)) equal to Ẑ at the reference
-    phase (the phase law's τ*; None: the orbit's mean depth), ``s = Ẑ / w_ref``
-    (:func:`_reference_depths`), and in the world frame ``X_w(φ) = R X_c + p = M u(φ)`` with
-    ``M = s R H + p e₃ᵀ`` (``u₃ = 1``).
-    """
-    H = np.asarray(fit.params)
-    w_ref = _reference_depths(H, ref_phase)
-    # (a marker with no depth at the reference phase is not valid: any finite scale will do)
-    scale = depth / np.where(w_ref > 1e-9, w_ref, 1.0)
-    M = _rotate(np.asarray(camera_pose.rotation), H) * scale[:, None, None]
-    M[:, :, 2] += np.asarray(camera_pose.translation)
-    return M
-
-
-def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
-    """Projective parameters (k, 3, 3) of the world orbits ``M`` (:func:`world_orbits`) seen
-    from camera ``camera_pose``: ``X = Rᵀ(M u - p) = (RᵀM - Rᵀp e₃ᵀ) u``, so ``H ∝ RᵀM - Rᵀp e₃ᵀ``,
-    normalised like a fit (unit Frobenius norm, ``H[2, 2] > 0``)."""
-    Rt = np.asarray(camera_pose.rotation).T
-    H = _rotate(Rt, M)
-    H[:, :, 2] -= Rt @ np.asarray(camera_pose.translation)
-    norm = np.sqrt(np.einsum("kij,kij->k", H, H))
-    H /= np.where(H[:, 2, 2] < 0.0, -norm, norm)[:, None, None]
-    return H
-
-
 class TraceStatus(str, enum.Enum):
     """Whether the traces can be trusted this frame."""
 
@@ -270,6 +228,8 @@ class TraceEstimate:
         span_s: time spanned by the frames used [s].
         refitted: True if the trajectories were fitted on this frame's window; False if the
             last fit was carried into the current camera (see ``TraceEstimator(carry=...)``).
+        folded: True if the carried fit was refitted in 3D to the rays of its window and of the
+            frames since (see ``TraceEstimator(fold=...)``).
     """
 
     status: TraceStatus
@@ -279,6 +239,7 @@ class TraceEstimate:
     n_frames: int
     span_s: float
     refitted: bool = True
+    folded: bool = False
 
 
 class _Carried(NamedTuple):
@@ -289,6 +250,15 @@ class _Carried(NamedTuple):
     estimate: TraceEstimate
     pose: pin.SE3
     depth: float
+    pushes: int  # frames pushed when it was made: its window is then the newest n_frames
+
+
+class _RaySums(NamedTuple):
+    """The carried fit's window and the frames since, as :func:`ray_sums`, over ``frames``."""
+
+    T: FloatArray
+    c: FloatArray
+    frames: int
 
 
 class TraceEstimator:
@@ -328,8 +298,9 @@ class TraceEstimator:
             every frame is refitted. The carried fit must also explain the frame
             (``carry_innovation``). On by default; False refits every frame.
         carry_radius: the fit is carried only while the camera stays this close to where it
-            was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, every
-            frame is refitted. With the innovation check (3 px), 2 cm carried a few more
+            was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, the
+            frames since are folded into it (``fold``), or without the fold every frame is
+            refitted. Without the fold and with the innovation check (3 px), 2 cm carried a few more
             approach frames (6-27 % instead of 1-20 % on the tumbling runs) but, single runs
             being chaotic, converged later on the Panda about y (51 s instead of 25 s) and
             oblique (37 s instead of 25 s) and lost a sweep run that refitting wins.
@@ -389,6 +360,23 @@ class TraceEstimator:
             instead of 0.77-1.15 rad/s and converged at 8.3 instead of 13.0 s. Continuous servoing
             only (it needs compensation).
         depth_step: the largest step of that search (> 1).
+        fold: when the carried fit is refused (the camera farther than ``carry_radius`` from
+            where it was made, or its prediction of the newest frame off by more than
+            ``carry_innovation``), fold the frames since into it instead of refitting the
+            window: its world orbits are refitted, in 3D, to the viewing rays of its window's
+            samples and of every frame since (:func:`~armservo.orbits.orbits_from_rays`: a 9x9
+            solve per marker on sums that each frame adds to), held towards the carried orbits
+            by ``fold_prior``, and seen from the current camera; the result must explain the
+            newest frame like a carried fit. The samples are not re-compensated with a depth:
+            each ray stays where it was seen from, so a moving camera costs the fold nothing,
+            and one that moved even triangulates the orbits. Only with ``carry``.
+        fold_prior: the weight of the carried orbits in the fold [-], relative to the rays:
+            ``μ = fold_prior · tr(A) / 9 = fold_prior · 4n / 9`` per entry of M for n samples
+            seen (0.08 for one revolution at 1 rad/s), what fixes the depth where the camera did
+            not move. > 0. With 1e-4 more folds explained their frame (the bench's UR5
+            approaches: 74 and 61 of 100 and 96 ticks folded instead of 65 and 52) but 57
+            instead of 59 of 64 phase/continuous runs at 1-2 rad/s converged (all four lost
+            from the UR5's far start of seed 1); with 1e-2, 47 of the default sweep's 48.
     """
 
     def __init__(
@@ -420,6 +408,8 @@ class TraceEstimator:
         settled_radius: float = 0.01,
         depth_search: bool = True,
         depth_step: float = 1.25,
+        fold: bool = True,
+        fold_prior: float = 1e-3,
     ) -> None:
         if model not in ("projective", "harmonic"):
             raise ValueError(f"model must be 'projective' or 'harmonic', got {model!r}")
@@ -475,6 +465,13 @@ class TraceEstimator:
             raise ValueError(f"depth_step must be finite and > 1, got {depth_step!r}")
         self.depth_search = bool(depth_search) and self.compensate
         self.depth_step = float(depth_step)
+        if not 0 < fold_prior < math.inf:
+            raise ValueError(f"fold_prior must be finite and > 0, got {fold_prior!r}")
+        self.fold = bool(fold) and self.carry
+        self.fold_prior = float(fold_prior)
+        self._pushes = 0  # frames pushed since the buffer was last cleared
+        self._sums: _RaySums | None = None
+        self._folding = False  # the last fit carried between ω updates was folded
         self.depth_scale = 1.0  # Ẑ's factor: the compensation's depth is depth_scale x Ẑ
         self._depth_step = self.depth_step
         self._carried: _Carried | None = None
@@ -497,6 +494,9 @@ class TraceEstimator:
         self._fit_prev = None
         self._ref_phase = None
         self._carried = None
+        self._sums = None
+        self._pushes = 0
+        self._folding = False
         self.depth_scale, self._depth_step = 1.0, self.depth_step
 
     def clear_samples(self) -> None:
@@ -505,6 +505,9 @@ class TraceEstimator:
         self.buffer.clear()
         self._fit_prev = None
         self._carried = None
+        self._sums = None
+        self._pushes = 0
+        self._folding = False
         self._pending = None
         if self._omega is not None:
             self._omega_hint = self._omega
@@ -513,6 +516,7 @@ class TraceEstimator:
     def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
         """Record one frame (normalised points, NaN rows unseen)."""
         self.buffer.push(t, xy, camera_pose)
+        self._pushes += 1
 
     def set_reference_phase(self, phase: float | None) -> None:
         """Phase [rad] of the last fit at which the markers' depth is the estimate Ẑ (the phase
@@ -583,7 +587,7 @@ class TraceEstimator:
         a single Ẑ gets wrong by the orbit's whole depth range; clipped to 0.25-4 Ẑ.
         """
         w = params[:, 2, :] @ U  # (k, n)
-        w_ref = _reference_depths(params, self._ref_phase)
+        w_ref = reference_depths(params, self._ref_phase)
         ok = valid & (w_ref > 1e-9)
         ratio = np.where(ok[:, None], w / np.where(ok, w_ref, 1.0)[:, None], 1.0)
         # A bad fit must not send samples to absurd depths.
@@ -690,11 +694,18 @@ class TraceEstimator:
         if self._omega and (not fresh or self._since_local < self.local_every):
             # (a frame seeing nothing refits: the window's samples then age out, and with
             # them the trust in the traces, as they must when the markers are gone for good)
-            if carried is not None and fresh and self._near(carried, camera_pose):
+            if carried is not None and fresh:
                 self._carried = carried
-                est_c = self._carry(camera_pose)
-                if self._explains(est_c):
-                    return est_c
+                if self._near(carried, camera_pose):
+                    est_c = self._carry(camera_pose)
+                    if self._explains(est_c):
+                        self._folding = False
+                        return est_c
+                if self.fold:
+                    est_f = self._fold(camera_pose)
+                    if est_f is not None and self._explains(est_f):
+                        self._folding = True
+                        return est_f
                 self._carried = None  # refit below; a trusted refit makes a new one
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
             # keep it and only refit the trajectories. The long window is only needed by the
@@ -788,7 +799,12 @@ class TraceEstimator:
             self._carried = _Carried(
                 world_orbits(fit, camera_pose, depth, self._ref_phase),
                 TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False),
-                camera_pose.copy(), depth)
+                camera_pose.copy(), depth, self._pushes)
+            self._sums = None
+            if self._folding:
+                # (the camera moves: the next frame will be folded in. Summing the window now,
+                # on a tick that refits anyway, keeps the next one as cheap as the folds after)
+                self._update_sums(len(t))
         return TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span)
 
     def _search_depth(self, camera_pose: pin.SE3, depth: float, frames: int, omega: float
@@ -865,3 +881,40 @@ class TraceEstimator:
                             f.status, f.valid)
         return TraceEstimate(est.status, fit, est.omega, est.valid, est.n_frames, est.span_s,
                              refitted=False)
+
+    def _fold(self, camera_pose: pin.SE3) -> TraceEstimate | None:
+        """The carried fit with the frames since folded in (see ``fold``), seen from
+        ``camera_pose``; None when its window is no longer in the buffer."""
+        carried = self._carried
+        assert carried is not None
+        est = carried.estimate
+        f = est.fit
+        assert f is not None
+        frames = est.n_frames + self._pushes - carried.pushes  # its window, and every frame since
+        if frames > len(self.buffer):
+            return None
+        sums = self._update_sums(frames)
+        M = orbits_from_rays(sums.T, sums.c, carried.orbits, self.fold_prior)
+        H = orbits_in_camera(M, camera_pose)
+        H.flags.writeable = False
+        fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
+                            f.status, f.valid)
+        span = float(self.buffer.times(1)[0]) - (f.t_ref - est.span_s)
+        return TraceEstimate(est.status, fit, est.omega, est.valid, frames, span, refitted=False,
+                             folded=True)
+
+    def _update_sums(self, frames: int) -> _RaySums:
+        """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the
+        carried fit's rate and phase origin: the first call after a refit sums them all, the
+        later ones add the frames since."""
+        assert self._carried is not None
+        f = self._carried.estimate.fit
+        assert f is not None
+        done = 0 if self._sums is None else self._sums.frames
+        rays, positions = self.buffer.rays(frames - done)
+        T, c = ray_sums(rays, positions, f.omega * (self.buffer.times(frames - done) - f.t_ref))
+        if self._sums is not None:
+            T += self._sums.T
+            c += self._sums.c
+        self._sums = _RaySums(T, c, frames)
+        return self._sums

@@ -108,6 +108,10 @@ def test_goal_regime_times_the_arm_holding_the_desired_view() -> None:
     assert 1.5 * 2 * math.pi <= goal.start_s < approach.start_s + bench_mod.GOAL_WAIT_S
     assert 20 <= goal.carried <= 26
     assert "| goal " in format_table([goal]) and approach.carried == 0  # carry=False: refit
+    # converging, the camera moves too fast to carry the fit as it is: the frames since are
+    # folded into it on most ticks (the ω updates, one frame in six, refit)
+    assert whole.ticks / 2 < whole.folded <= whole.carried and approach.folded == 0
+    assert whole.as_dict()["folded"] == whole.folded and "| folded |" in format_table([whole])
     # holding the view, no bound is active: every QP is the unconstrained minimiser
     assert goal.qp_detail == {INTERIOR: 30} and goal.qp_backend == 0
     assert goal.as_dict()["qp_backend"] == 0 and "QP backend" in format_table([goal])

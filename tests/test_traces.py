@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import armservo.orbits as orbits_mod
 import armservo.traces as traces_mod
 from armservo.fits import TrajectoryFit, fit_trajectories, trajectory_points
 from armservo.traces import TraceBuffer, TraceEstimator, TraceStatus
@@ -272,8 +273,8 @@ def test_a_fit_carried_into_another_camera_is_exact_with_the_true_depth() -> Non
     t_ref = fit.t_ref + ref / fit.omega
     P_ref = circle_points(np.array([t_ref]), fit.omega)[0]
     depth = ((P_ref - pose_a.translation) @ pose_a.rotation)[:, 2]
-    M = traces_mod.world_orbits(fit, pose_a, depth, ref)
-    H = traces_mod.orbits_in_camera(M, pose_b)
+    M = orbits_mod.world_orbits(fit, pose_a, depth, ref)
+    H = orbits_mod.orbits_in_camera(M, pose_b)
     phases = fit.phase_at(t[::10])
     got = trajectory_points("projective", H, phases, tangent=False)[0]
     want = np.stack([project(p, pose_b) for p in circle_points(t[::10], fit.omega)], axis=1)
@@ -290,7 +291,7 @@ def test_a_fit_carried_back_to_its_own_camera_is_unchanged_whatever_the_depth() 
     pose = pin.SE3(pin.exp3(np.array([0.05, -0.1, 0.02])), np.array([0.01, 0.02, -0.03]))
     _, fit = _orbit_fit(pose)
     for depth, ref in ((0.2, None), (1.5, 2.0)):
-        H = traces_mod.orbits_in_camera(traces_mod.world_orbits(fit, pose, depth, ref), pose)
+        H = orbits_mod.orbits_in_camera(orbits_mod.world_orbits(fit, pose, depth, ref), pose)
         np.testing.assert_allclose(H, fit.params, atol=1e-12)
 
 
@@ -360,11 +361,12 @@ def test_a_window_taken_while_approaching_along_the_axis_is_compensated_exactly(
     np.testing.assert_array_equal(est._depths(tw, 0.5, idx), whole[idx])
 
 
-def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() -> None:
+def test_without_fold_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame(
+) -> None:
     rate = 0.8
     t = np.arange(0, 9.0, 1 / FPS)
     pts = circle_points(t, rate)
-    est = TraceEstimator(3, FPS, carry=True, carry_radius=0.005)
+    est = TraceEstimator(3, FPS, carry=True, carry_radius=0.005, fold=False)
     still, moving = [], []
     for i, ti in enumerate(t):
         # 20 cm/s from 8 s on: 6.7 mm per frame, more than carry_radius
@@ -375,6 +377,67 @@ def test_a_camera_moving_farther_than_carry_radius_gets_a_refit_every_frame() ->
             (moving if ti > 8.0 else still).append(e.refitted)
     assert len(still) > 60 and sum(still) < len(still) / 4  # carried while still
     assert len(moving) == 29 and all(moving)
+
+
+def _fast_sideways(**options: object) -> list[tuple[bool, bool, float, float, bool]]:
+    """The camera slides sideways at 20 cm/s from 8 s (6.7 mm per frame, farther than
+    carry_radius) past 3 markers at 0.45-0.55 m, 0.5 px of noise, Ẑ = 0.5 m. Per frame from 8 s:
+    refitted, folded, the worst miss [px] of the true orbits, over the next revolution seen
+    from the current camera, by the estimate's fit and by a refit of every frame (``carry=False``),
+    and whether the fold's ray sums are ready (checked against sums made afresh)."""
+    rate = 0.8
+    t = np.arange(0, 9.0, 1 / FPS)
+    pts = circle_points(t, rate)
+    rng = np.random.default_rng(5)
+    est = TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
+    ref = TraceEstimator(3, FPS, carry=False)
+    out = []
+    for i, ti in enumerate(t):
+        cam = pin.SE3(np.eye(3), np.array([0.2 * max(ti - 8.0, 0.0), 0.0, 0.0]))
+        xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(3, 2))
+        est.push(ti, xy, cam)
+        ref.push(ti, xy, cam)
+        e, r = est.estimate(cam, 0.5), ref.estimate(cam, 0.5)
+        if ti <= 8.0 or e.status is not TraceStatus.OK:
+            continue
+        assert e.fit is not None and r.fit is not None
+        if est._sums is not None:
+            # the sums, kept up to date frame by frame (and made at a refit while folding), are
+            # those of the whole window at the carried fit's rate and phase origin
+            assert est._carried is not None and est._carried.estimate.fit is not None
+            n, f = est._sums.frames, est._carried.estimate.fit
+            assert n == e.n_frames
+            rays, positions = est.buffer.rays(n)
+            want = orbits_mod.ray_sums(rays, positions, f.omega * (est.buffer.times(n) - f.t_ref))
+            for got, w in zip((est._sums.T, est._sums.c), want, strict=True):
+                np.testing.assert_allclose(got, w, rtol=1e-9, atol=1e-9)
+        times = ti + np.linspace(0.0, 2 * math.pi / rate, 12)
+        true = np.stack([project(p, cam) for p in circle_points(times, rate)], axis=1)
+        miss = [600 * float(np.max(np.abs(f.predict(f.phase_at(times)) - true)))
+                for f in (e.fit, r.fit)]
+        out.append((e.refitted, e.folded, *miss, est._sums is not None))
+    return out
+
+
+def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> None:
+    """Where the carried fit is refused (the camera 6.7 mm per frame from where it was made),
+    the fold refits its orbits in 3D to the rays of its window and of the frames since: only
+    the ω updates refit in the image. The rays stay where they were seen from, so the folded
+    fits follow the true orbits better than refits of samples compensated with the rough Ẑ
+    (which miss them by ever more as the camera moves: 7 px after 17 cm)."""
+    ticks = _fast_sideways()
+    assert len(ticks) == 29
+    folded = [(fold, ref) for refitted, is_folded, fold, ref, _ in ticks if not refitted]
+    assert all(is_folded for refitted, is_folded, *_ in ticks if not refitted)
+    assert len(folded) >= 22, ticks  # 5 of every 6 frames
+    # the refits while folding sum their window at once, for the next frame's fold
+    assert any(refitted and summed for refitted, _, _, _, summed in ticks)
+    fold, ref = np.array(folded).T
+    assert fold.max() < 4.0 and ref.max() > 6.0, (fold.max(), ref.max())
+    assert np.median(fold) < 0.6 * np.median(ref), (np.median(fold), np.median(ref))
+    # the window is no longer in the buffer: refit (a buffer of one window, no room for more)
+    ticks = _fast_sideways(max_window_s=236 / FPS)
+    assert len(ticks) == 29 and all(refitted and not f for refitted, f, *_ in ticks)
 
 
 def test_frames_that_see_nothing_are_refitted_not_carried() -> None:
@@ -447,6 +510,13 @@ def test_a_carried_fit_that_does_not_explain_the_newest_frame_is_refitted() -> N
 def test_bad_carry_options_are_rejected(options: dict[str, float]) -> None:
     with pytest.raises(ValueError, match="carry_radius must be >= 0 and carry_innovation > 0"):
         TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.inf, math.nan])
+def test_a_bad_fold_prior_is_rejected(bad: float) -> None:
+    with pytest.raises(ValueError, match="fold_prior must be finite and > 0"):
+        TraceEstimator(3, FPS, fold_prior=bad)
+    assert not TraceEstimator(3, FPS, carry=False).fold  # the fold refines a carried fit
 
 
 def _many(residual: list[float], n: int = 8) -> list[float]:

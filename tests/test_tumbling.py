@@ -100,13 +100,20 @@ def test_paper_law_drives_the_markers_out_of_view(axis: str) -> None:
     """Eq. 15 is zero only when each desired point is its ellipse *centre*. The four corner
     markers' ellipses have centres far from the desired corners (for z all four share one
     centre): the task is contradictory, the camera is driven off until the markers leave the
-    image, and the servo then holds at rest (no task, no limit violated)."""
+    image, and the servo holds (no task, no limit violated). About z it then stays at rest.
+    About y the markers come back into view now and then, and each time the servo chases the
+    task again (since the fold; before, this run lost them for good after 2.3 s of task): held
+    on much of the last revolution, and never near the pose."""
     log, m = run("panda", axis, "paper")
     assert_safe(m)
     assert m.translation_error_mm > 100.0
     late = log.outputs[-int(REV * 30):]
-    assert all(o.status is ServoStatus.HOLD for o in late)
-    assert all(np.all(o.qdot == 0.0) for o in late)
+    held = [o.status is ServoStatus.HOLD for o in late]
+    if axis == "z":
+        assert all(held)
+        assert all(np.all(o.qdot == 0.0) for o in late)
+    else:
+        assert sum(held) > len(late) / 4  # (60 % in this run)
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])

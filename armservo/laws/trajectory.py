@@ -66,6 +66,7 @@ class TrajectoryLaw(ErrorLaw):
         info: dict[str, Any] = {"omega": est.omega, "trace_status": est.status.value,
                                 "n_frames": est.n_frames, "window_s": est.span_s,
                                 "fit": est.fit, "valid": est.valid, "refitted": est.refitted,
+                                "folded": est.folded,
                                 # the depth the traces are compensated with [m]
                                 "depth": tr.depth_scale * inp.depth}
         if est.status is TraceStatus.STILL:

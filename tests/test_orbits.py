@@ -1,0 +1,111 @@
+"""World orbits fitted to viewing rays: known answers, the sums' additivity, the prior's role."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from armservo.orbits import orbits_from_rays, ray_sums
+
+
+def _orbits(rng: np.random.Generator, k: int) -> np.ndarray:
+    """k random 3D ellipses ``M`` (k, 3, 3) [m], radii ~5 cm, centred ~0.6 m in front."""
+    M = rng.normal(scale=0.05, size=(k, 3, 3))
+    M[:, :, 2] = np.array([0.05, -0.02, 0.6]) + rng.normal(scale=0.03, size=(k, 3))
+    return M
+
+
+def _rays(M: np.ndarray, phases: np.ndarray, positions: np.ndarray, rng: np.random.Generator
+          ) -> np.ndarray:
+    """Rays (k, n, 3) from ``positions`` (n, 3) to the orbit points ``M u(φ)``, each of a random
+    length (a ray's length carries no information)."""
+    U = np.stack([np.cos(phases), np.sin(phases), np.ones_like(phases)])
+    X = np.einsum("kia,an->kni", M, U)
+    return (X - positions) * rng.uniform(0.5, 3.0, size=X.shape[:2])[..., None]
+
+
+def _project(M: np.ndarray, phases: np.ndarray, position: np.ndarray) -> np.ndarray:
+    """Normalised images (k, n, 2) of the orbit points seen from ``position`` (camera axes = world)."""
+    U = np.stack([np.cos(phases), np.sin(phases), np.ones_like(phases)])
+    X = np.einsum("kia,an->kni", M, U) - position
+    return X[..., :2] / X[..., 2:]
+
+
+def test_the_rays_of_a_moving_camera_give_the_orbits_exactly() -> None:
+    """Noise-free rays from a camera sliding 10 cm (parallax): the orbits are triangulated to
+    10 µm from a prior 40 % off held at a weight of 1e-9, with samples unseen."""
+    rng = np.random.default_rng(0)
+    M = _orbits(rng, 5)
+    phases = np.linspace(0.0, 5.0, 150)
+    positions = np.stack([np.linspace(0, 0.1, 150), 0.02 * np.sin(phases), np.zeros(150)], 1)
+    rays = _rays(M, phases, positions, rng)
+    rays[0, :10] = np.nan  # marker 0 unseen in the first frames
+    T, c = ray_sums(rays, positions, phases)
+    far_prior = M * 1.4 + 0.1
+    np.testing.assert_allclose(orbits_from_rays(T, c, far_prior, 1e-9), M, atol=1e-5)
+
+
+def test_the_sums_add_up_over_frames() -> None:
+    """A window's sums are the sums of its parts: the traces add each new frame's."""
+    rng = np.random.default_rng(1)
+    M = _orbits(rng, 3)
+    phases = np.linspace(0.0, 3.0, 40)
+    positions = rng.normal(scale=0.05, size=(40, 3))
+    rays = _rays(M, phases, positions, rng)
+    rays[1, 5] = np.nan
+    whole = ray_sums(rays, positions, phases)
+    first = ray_sums(rays[:, :33], positions[:33], phases[:33])
+    rest = ray_sums(rays[:, 33:], positions[33:], phases[33:])
+    for w, a, b in zip(whole, first, rest, strict=True):
+        np.testing.assert_allclose(w, a + b, rtol=1e-12, atol=1e-12)
+
+
+def test_from_a_still_camera_the_prior_sets_the_depth_and_the_rays_the_image() -> None:
+    """From one camera position an orbit scaled about the camera has the same image: the rays
+    leave that direction free. With a prior 30 % too far, the fold keeps the prior's depth and
+    images the true orbits to 1e-6 px (f = 600 px); with a prior also off by 2 cm, to 1 px."""
+    rng = np.random.default_rng(2)
+    M = _orbits(rng, 4)
+    phases = np.linspace(0.0, 4.0, 120)
+    camera = np.zeros((120, 3))
+    T, c = ray_sums(_rays(M, phases, camera, rng), camera, phases)
+    image = 600 * _project(M, phases, camera[0])
+    for prior, px in ((1.3 * M, 1e-6), (1.3 * M + 0.02, 1.0)):
+        got = orbits_from_rays(T, c, prior, 1e-3)
+        np.testing.assert_allclose(600 * _project(got, phases, camera[0]), image, atol=px)
+        np.testing.assert_allclose(got[:, 2, 2], prior[:, 2, 2], rtol=0.02)  # centre depths
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 30), st.floats(1e-6, 1.0), st.integers(0, 2**32 - 1))
+def test_markers_never_seen_keep_the_prior_and_nothing_is_non_finite(
+        k: int, n: int, weight: float, seed: int) -> None:
+    """Whatever is seen (here: marker 0 never; the others in a random half of the frames), the
+    orbits are finite, and a marker without a ray is its prior."""
+    rng = np.random.default_rng(seed)
+    M = _orbits(rng, k)
+    phases = rng.uniform(-10, 10, size=n)
+    positions = rng.normal(scale=0.05, size=(n, 3))
+    rays = _rays(M, phases, positions, rng)
+    rays[rng.random((k, n)) < 0.5] = np.nan
+    rays[0] = np.nan
+    T, c = ray_sums(rays, positions, phases)
+    got = orbits_from_rays(T, c, M + 0.01, weight)
+    assert np.isfinite(got).all()
+    np.testing.assert_allclose(got[0], M[0] + 0.01, atol=1e-9)
+
+
+@pytest.mark.parametrize("n", [1, 7])
+def test_one_frame_adds_two_equations_per_seen_marker(n: int) -> None:
+    """Each seen sample constrains the orbit point to its ray: two equations, a rank-2 term
+    of trace 2·|u|² = 4 (|u|² = cos² + sin² + 1)."""
+    rng = np.random.default_rng(3)
+    M = _orbits(rng, 2)
+    phases = rng.uniform(0, 6, size=n)
+    positions = rng.normal(scale=0.05, size=(n, 3))
+    T, _ = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    A = T.reshape(2, 3, 3, 3, 3).transpose(0, 1, 3, 2, 4).reshape(2, 9, 9)
+    np.testing.assert_allclose(np.trace(A, axis1=1, axis2=2), 4.0 * n)
+    assert np.all(np.linalg.matrix_rank(A, tol=1e-9) == min(2 * n, 9))
