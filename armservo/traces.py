@@ -300,9 +300,9 @@ class TraceEstimator:
         carry_radius: the fit is carried only while the camera stays this close to where it
             was made: ``|Δp| + Ẑ·|Δθ|`` [m], the most a point at depth Ẑ moved. Farther, the
             frames since are folded into it (``fold``), or without the fold every frame is
-            refitted. Without the fold and with the innovation check (3 px), 2 cm carried a few more
-            approach frames (6-27 % instead of 1-20 % on the tumbling runs) but, single runs
-            being chaotic, converged later on the Panda about y (51 s instead of 25 s) and
+            refitted. Without the fold and with the innovation check (3 px), 2 cm carried a few
+            more approach frames (6-27 % instead of 1-20 % on the tumbling runs) but, single
+            runs being chaotic, converged later on the Panda about y (51 s instead of 25 s) and
             oblique (37 s instead of 25 s) and lost a sweep run that refitting wins.
         carry_innovation: the most the carried fit's prediction of the newest frame (at its phase
             ``ω (t - t_ref)``) may differ from the trusted markers seen, RMS [normalised; 0.005 is

@@ -118,9 +118,8 @@ def test_the_cap_keeps_the_tumbling_rate_estimate(ur5: Arm) -> None:
     rad/s (converged at 8.1 s; 8.3 s before the fold); capped at the default 0.3 m/s, ω stays
     within 0.99-1.03 rad/s and the arm converges at 7.2 s. Before the depth search
     (``depth_search=False``: samples compensated with Ẑ = 0.4 m, the target being at 0.6 m) ω
-    went to 0.77-1.15 rad/s uncapped
-    (converged at 13.0 s; earlier code ended 340 mm off or at 23.8 s, by the BLAS kernel's
-    round-off) and 0.96-1.00 capped (7.6 s)."""
+    went to 0.77-1.15 rad/s uncapped (converged at 13.0 s; earlier code ended 340 mm off or at
+    23.8 s, by the BLAS kernel's round-off) and 0.96-1.00 capped (7.6 s)."""
     sc = make_scenario(ur5, target=grid_target(16), rate=1.0, standoff=0.4, seed=1, **FAR)
     log, m = sc.run(20.0, noise_px=0.5, seed=0, law="phase")
     free, _ = sc.run(8.0, noise_px=0.5, seed=0, law="phase", max_camera_speed=None)

@@ -379,12 +379,13 @@ def test_without_fold_a_camera_moving_farther_than_carry_radius_gets_a_refit_eve
     assert len(moving) == 29 and all(moving)
 
 
-def _fast_sideways(**options: object) -> list[tuple[bool, bool, float, float, bool]]:
+def _fast_sideways(**options: object
+                   ) -> tuple[list[tuple[bool, bool, float, float, bool]], TraceEstimator]:
     """The camera slides sideways at 20 cm/s from 8 s (6.7 mm per frame, farther than
     carry_radius) past 3 markers at 0.45-0.55 m, 0.5 px of noise, Ẑ = 0.5 m. Per frame from 8 s:
     refitted, folded, the worst miss [px] of the true orbits, over the next revolution seen
     from the current camera, by the estimate's fit and by a refit of every frame (``carry=False``),
-    and whether the fold's ray sums are ready (checked against sums made afresh)."""
+    and whether the fold's ray sums are ready (checked against sums made afresh); the estimator."""
     rate = 0.8
     t = np.arange(0, 9.0, 1 / FPS)
     pts = circle_points(t, rate)
@@ -416,7 +417,7 @@ def _fast_sideways(**options: object) -> list[tuple[bool, bool, float, float, bo
         miss = [600 * float(np.max(np.abs(f.predict(f.phase_at(times)) - true)))
                 for f in (e.fit, r.fit)]
         out.append((e.refitted, e.folded, *miss, est._sums is not None))
-    return out
+    return out, est
 
 
 def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> None:
@@ -425,18 +426,20 @@ def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> Non
     the ω updates refit in the image. The rays stay where they were seen from, so the folded
     fits follow the true orbits better than refits of samples compensated with the rough Ẑ
     (which miss them by ever more as the camera moves: 7 px after 17 cm)."""
-    ticks = _fast_sideways()
+    ticks, est = _fast_sideways()
     assert len(ticks) == 29
     folded = [(fold, ref) for refitted, is_folded, fold, ref, _ in ticks if not refitted]
     assert all(is_folded for refitted, is_folded, *_ in ticks if not refitted)
     assert len(folded) >= 22, ticks  # 5 of every 6 frames
     # the refits while folding sum their window at once, for the next frame's fold
     assert any(refitted and summed for refitted, _, _, _, summed in ticks)
+    est.clear_samples()  # (and reset) forget the sums with the samples
+    assert est._sums is None and est._carried is None and not est._folding
     fold, ref = np.array(folded).T
     assert fold.max() < 4.0 and ref.max() > 6.0, (fold.max(), ref.max())
     assert np.median(fold) < 0.6 * np.median(ref), (np.median(fold), np.median(ref))
     # the window is no longer in the buffer: refit (a buffer of one window, no room for more)
-    ticks = _fast_sideways(max_window_s=236 / FPS)
+    ticks, _ = _fast_sideways(max_window_s=236 / FPS)
     assert len(ticks) == 29 and all(refitted and not f for refitted, f, *_ in ticks)
 
 
