@@ -30,10 +30,14 @@ from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.gain import AdaptiveGain
 from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, keeps_traces, make_law
+from armservo.laws.trajectory import TrajectoryLaw
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPSolver, QPStatus, task_cost
 
 FloatArray = NDArray[np.float64]
+
+#: Stop-and-go: the shortest observation at rest per cycle [s] (``observe_frames``' default).
+OBSERVE_S = 4.0
 
 
 class ServoStatus(str, enum.Enum):
@@ -108,7 +112,18 @@ class VisualServo:
             ``"stop_and_go"`` (the paper's Algorithm 1: come to rest, observe at least
             ``observe_frames`` frames until the traces can be trusted, fit, move on that fit
             for ``move_frames`` frames, repeat).
-        observe_frames: stop-and-go: the fewest frames observed at rest per cycle.
+        observe_frames: stop-and-go: the fewest frames observed at rest per cycle (default
+            :data:`OBSERVE_S` worth for the laws that keep traces, 120 at 30 fps; 1 s for the
+            classic law, which fits nothing). Each cycle observes at least that, and
+            until the traces are trusted (0.75 rev at the rate found). At 2 rad/s 0.75 rev is
+            2.4 s, over which a face's markers seen a fifth of each turn gave ~16 samples each:
+            with 1-2 px of noise, fits of those short arcs moved the arm by 5-35 mm per cycle,
+            even from the goal. With 4 s (1.3 rev there; slower rates need 0.75 rev longer than
+            that and are unchanged) 85 instead of 56 of 96 phase/stop-and-go runs at 2 rad/s
+            converged (``armservo sweep --robots panda,ur5 --axes x,y,z,oblique --rates 2
+            --noise 0,1,2 --offsets near,far --seeds 2 --laws phase --modes stop_and_go``; 31
+            gained, 2 lost), final pose error median 1.4 instead of 2.4 mm; 30 frames (1 s) was
+            the default before.
         move_frames: stop-and-go: frames moved on each fit's task, which is held fixed while
             moving (the paper's "move the camera with t_c"). Default ``round(1/(λ dt))``:
             holding the ``q̇`` that asks ``ė = -λe`` for 1/λ seconds cancels the error to first
@@ -154,7 +169,7 @@ class VisualServo:
         solver: str = "osqp",
         *,
         mode: str = "continuous",
-        observe_frames: int = 30,
+        observe_frames: int | None = None,
         move_frames: int | None = None,
         gain: float | AdaptiveGain = 1.5,
         damping: float = 1e-6,
@@ -189,10 +204,10 @@ class VisualServo:
             raise ValueError("damping, posture_weight and posture_gain must be >= 0")
         if mode not in ("continuous", "stop_and_go"):
             raise ValueError(f"mode must be 'continuous' or 'stop_and_go', got {mode!r}")
-        if int(observe_frames) < 1 or (move_frames is not None and int(move_frames) < 1):
+        if (observe_frames is not None and int(observe_frames) < 1) \
+                or (move_frames is not None and int(move_frames) < 1):
             raise ValueError("observe_frames and move_frames must be >= 1")
         self.mode = mode
-        self.observe_frames = int(observe_frames)
         self.move_frames = None if move_frames is None else int(move_frames)
         if mode == "stop_and_go" and isinstance(law, str) and keeps_traces(law):
             # The camera is still while observing: nothing to compensate. Each cycle fits its
@@ -203,6 +218,10 @@ class VisualServo:
             law_options.setdefault("compensate", False)
             law_options.setdefault("settled_window_revolutions", 0.0)
         self.law = make_law(law, **law_options)
+        if observe_frames is None:  # the traces need the time; a law without them only rest
+            observe_frames = round((OBSERVE_S if isinstance(self.law, TrajectoryLaw) else 1.0)
+                                   / self.dt)
+        self.observe_frames = int(observe_frames)
         self.law.setup(self.k, 1.0 / self.dt)
         self.limits = JointLimits(arm.q_min, arm.q_max, arm.v_max, arm.a_max,
                                   position_margin=position_margin, velocity_scale=velocity_scale)

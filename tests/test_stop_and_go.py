@@ -15,6 +15,7 @@ from armservo import Arm, VisualServo
 from armservo.gain import AdaptiveGain
 from armservo.scenario import Scenario, make_scenario
 from armservo.simulation import SimulationLog, simulate
+from armservo.sweep import AXES, OFFSETS, STANDOFF, sweep_target
 
 pytestmark = [
     pytest.mark.filterwarnings('ignore:"polish" is deprecated:DeprecationWarning'),
@@ -104,3 +105,30 @@ def test_each_cycle_fits_its_own_observation_uncompensated_on_one_window(panda: 
     servo = VisualServo(panda, sc.camera, sc.desired_pixels, 0.4, "phase", mode="stop_and_go",
                         settled_window_revolutions=2.0)
     assert servo.law.traces.settled_window_revolutions == 2.0  # type: ignore[attr-defined]
+
+
+def test_the_traces_observe_four_seconds_per_cycle_a_law_without_them_one(panda: Arm) -> None:
+    sc = near_scenario(panda)
+    for law, dt, frames in (("phase", 1 / 30, 120), ("on_ellipse", 1 / 60, 240), ("classic", 1 / 30, 30)):
+        servo = VisualServo(panda, sc.camera, sc.desired_pixels, 0.4, law, dt=dt, mode="stop_and_go")
+        assert servo.observe_frames == frames
+    with pytest.raises(ValueError, match="observe_frames"):
+        VisualServo(panda, sc.camera, sc.desired_pixels, 0.4, "phase", mode="stop_and_go",
+                    observe_frames=0)
+
+
+def test_at_two_rad_per_s_the_cycles_fit_more_than_a_short_arc() -> None:
+    """A sweep condition (Panda, spin about x at 2 rad/s, 1 px noise, near start, seed 43): the
+    markers are seen a fifth of each turn, so 0.75 rev of observation (2.4 s) gives ~16 samples
+    per marker on a short arc, and each move on those noisy fits took the arm 5-35 mm off, from
+    the goal too (44 mm off at 30 s). Four seconds per cycle (1.3 rev) converge (9.4 s)."""
+    sc = make_scenario("panda", target=sweep_target(4), rate=2.0, axis_camera=AXES["x"],
+                       standoff=STANDOFF, seed=43, offset_m=OFFSETS["near"][0],
+                       offset_deg=OFFSETS["near"][1])
+    results = {}
+    for frames in (None, 30):
+        _, m = sc.run(30.0, noise_px=1.0, seed=43, law="phase", mode="stop_and_go",
+                      observe_frames=frames)
+        results[frames] = m
+    assert results[None].convergence_time_s < 15.0 and results[None].translation_error_mm < 5.0
+    assert results[30].translation_error_mm > 20.0
