@@ -7,12 +7,11 @@ satellite mock-up, then times ``VisualServo.step`` over many ticks in one of two
 the traces carry their fit between ω updates while it explains the images
 (``TraceEstimator(carry=True)``), which they can do as it is where the camera barely moves (the
 goal), and otherwise with the frames since folded into its orbits (``fold=True``);
-``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full
-step is timed as it runs; its stages (camera kinematics, ego-motion compensation, the ω search,
-the trajectory fits, the fold, the error law, and the QP cost and solve) on a replay of the
-same frames,
-through timing wrappers installed only for that (see :func:`run_case`). Reports median / p90 /
-p99 [ms].
+``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full step is
+timed as it runs; its stages (camera kinematics, ego-motion compensation, the ω search, the
+trajectory fits, the fold, the error law, and the QP cost and solve) on a replay of the same
+frames, through timing wrappers installed only for that (see :func:`run_case`). Reports median
+/ p90 / p99 [ms].
 
 Interleaved with the timed steps, in blocks of :data:`PINK_BLOCK` ticks,
 :class:`PinkReference` times a plain differential-IK step of `pink

@@ -425,7 +425,7 @@ def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> Non
     the fold refits its orbits in 3D to the rays of its window and of the frames since: only
     the ω updates refit in the image. The rays stay where they were seen from, so the folded
     fits follow the true orbits better than refits of samples compensated with the rough Ẑ
-    (which miss them by ever more as the camera moves: 7 px after 17 cm)."""
+    (which miss them by ever more as the camera moves: 8 px after 18 cm)."""
     ticks, est = _fast_sideways()
     assert len(ticks) == 29
     folded = [(fold, ref) for refitted, is_folded, fold, ref, _ in ticks if not refitted]
@@ -433,7 +433,7 @@ def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> Non
     assert len(folded) >= 22, ticks  # 5 of every 6 frames
     # the refits while folding sum their window at once, for the next frame's fold
     assert any(refitted and summed for refitted, _, _, _, summed in ticks)
-    est.clear_samples()  # (and reset) forget the sums with the samples
+    est.clear_samples()  # forgets the sums with the samples (as reset does)
     assert est._sums is None and est._carried is None and not est._folding
     fold, ref = np.array(folded).T
     assert fold.max() < 4.0 and ref.max() > 6.0, (fold.max(), ref.max())
