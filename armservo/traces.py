@@ -872,15 +872,7 @@ class TraceEstimator:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
         assert self._carried is not None
         est = self._carried.estimate
-        f = est.fit
-        assert f is not None
-        H = orbits_in_camera(self._carried.orbits, camera_pose)
-        H.flags.writeable = False  # like every fit's arrays
-        # (the constructors directly: dataclasses.replace costs as much as the carry itself)
-        fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
-                            f.status, f.valid)
-        return TraceEstimate(est.status, fit, est.omega, est.valid, est.n_frames, est.span_s,
-                             refitted=False)
+        return self._seen_from(self._carried.orbits, camera_pose, est.n_frames, est.span_s)
 
     def _fold(self, camera_pose: pin.SE3) -> TraceEstimate | None:
         """The carried fit with the frames since folded in (see ``fold``), seen from
@@ -888,20 +880,30 @@ class TraceEstimator:
         carried = self._carried
         assert carried is not None
         est = carried.estimate
-        f = est.fit
-        assert f is not None
+        assert est.fit is not None
         frames = est.n_frames + self._pushes - carried.pushes  # its window, and every frame since
         if frames > len(self.buffer):
             return None
         sums = self._update_sums(frames)
         M = orbits_from_rays(sums.T, sums.c, carried.orbits, self.fold_prior)
-        H = orbits_in_camera(M, camera_pose)
-        H.flags.writeable = False
+        span = self.buffer.newest()[0] - (est.fit.t_ref - est.span_s)
+        return self._seen_from(M, camera_pose, frames, span, folded=True)
+
+    def _seen_from(self, orbits: FloatArray, camera_pose: pin.SE3, n_frames: int, span_s: float,
+                   folded: bool = False) -> TraceEstimate:
+        """The carried estimate with its fit replaced by the world ``orbits`` seen from
+        ``camera_pose`` (the carried fit's rate, phase origin, residuals and trust)."""
+        assert self._carried is not None
+        est = self._carried.estimate
+        f = est.fit
+        assert f is not None
+        H = orbits_in_camera(orbits, camera_pose)
+        H.flags.writeable = False  # like every fit's arrays
+        # (the constructors directly: dataclasses.replace costs as much as the carry itself)
         fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
                             f.status, f.valid)
-        span = float(self.buffer.times(1)[0]) - (f.t_ref - est.span_s)
-        return TraceEstimate(est.status, fit, est.omega, est.valid, frames, span, refitted=False,
-                             folded=True)
+        return TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
+                             refitted=False, folded=folded)
 
     def _update_sums(self, frames: int) -> _RaySums:
         """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the
