@@ -63,3 +63,12 @@ def positive(value: float, name: str) -> float:
     if not np.isfinite(v) or v <= 0:
         raise ValueError(f"{name} must be finite and > 0, got {value!r}")
     return v
+
+
+def check_shape(arr: NDArray[np.float64], shape: tuple[int | None, ...], name: str) -> None:
+    """Raise a ValueError naming ``name`` unless ``arr.shape`` matches ``shape`` (None: any
+    length). For the arguments of compiled kernels, which do not check their indices."""
+    if arr.ndim != len(shape) or any(
+            s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
+        want = ", ".join("·" if s is None else str(s) for s in shape)
+        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")

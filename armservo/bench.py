@@ -267,6 +267,7 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
         (traces_mod, "ray_sums", "fold"),
+        (traces_mod, "add_ray_sums", "fold"),
         (traces_mod, "orbits_from_rays", "fold"),
         (phase_mod, "phase_task", "error_law"),
         (servo_mod, "task_cost", "qp_cost"),

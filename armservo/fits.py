@@ -30,8 +30,11 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Literal
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from armservo._validate import check_shape
 
 __all__ = [
     "MIN_SAMPLES",
@@ -45,6 +48,7 @@ __all__ = [
     "fit_conic",
     "fit_conics",
     "fit_trajectories",
+    "point_at",
     "static_fit",
     "still_markers",
     "trajectory_point",
@@ -712,21 +716,33 @@ def trajectory_points(
 def trajectory_point(model: AnyModel, params: FloatArray, phase: float
                      ) -> tuple[FloatArray, FloatArray]:
     """Position and tangent (k, 2) at one phase [rad]: :func:`trajectory_points` for m = 1,
-    with a third of its array operations (the phase law refines τ* with it every frame)."""
-    c, s = math.cos(phase), math.sin(phase)
-    k, rows = params.shape[0], params.shape[1]
-    # One (k·rows, 3) @ (3, 2) product instead of k stacked ones (the same bits, at a third of
-    # the time with 64 markers).
-    if model == "projective":
-        # columns: u(φ) = [cos, sin, 1] and u'(φ) = [-sin, cos, 0]
-        PU = (params.reshape(k * rows, 3) @ np.array([[c, -s], [s, c], [1.0, 0.0]])
-              ).reshape(k, rows, 2)
-        w = PU[:, 2, 0:1]
-        x = PU[:, :2, 0] / w
-        return x, (PU[:, :2, 1] - x * PU[:, 2, 1:2]) / w
-    # columns: [1, cos, sin] and d/dφ
-    PU = (params.reshape(k * rows, 3) @ np.array([[1.0, 0.0], [c, -s], [s, c]])).reshape(k, rows, 2)
-    return PU[:, :, 0], PU[:, :, 1]
+    compiled (the phase law refines τ* with it every frame, the traces check a carried fit)."""
+    params = np.asarray(params, dtype=float)
+    check_shape(params, (None, 3 if model == "projective" else 2, 3), "params")
+    k = params.shape[0]
+    x, d = np.empty((k, 2)), np.empty((k, 2))
+    point_at(params, math.cos(phase), math.sin(phase), model == "projective", x, d)
+    return x, d
+
+
+@numba.njit(cache=True)
+def point_at(params: FloatArray, c: float, s: float, projective: bool, x: FloatArray,
+             d: FloatArray) -> None:
+    """The loop of :func:`trajectory_point`: projective ``x = (H u)[:2] / (H u)[2]`` with
+    ``u = [cos, sin, 1]`` and ``dx/dφ = ((H u')[:2] - x (H u')[2]) / (H u)[2]``,
+    ``u' = [-sin, cos, 0]``; otherwise ``x = P [1, cos, sin]``."""
+    for m in range(params.shape[0]):
+        if projective:
+            w = params[m, 2, 0] * c + params[m, 2, 1] * s + params[m, 2, 2]
+            dw = params[m, 2, 1] * c - params[m, 2, 0] * s
+            for i in range(2):
+                xi = (params[m, i, 0] * c + params[m, i, 1] * s + params[m, i, 2]) / w
+                x[m, i] = xi
+                d[m, i] = (params[m, i, 1] * c - params[m, i, 0] * s - xi * dw) / w
+        else:
+            for i in range(2):
+                x[m, i] = params[m, i, 0] + params[m, i, 1] * c + params[m, i, 2] * s
+                d[m, i] = params[m, i, 2] * c - params[m, i, 1] * s
 
 
 def _constant_params(model: AnyModel, mean: FloatArray) -> FloatArray:

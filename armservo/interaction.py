@@ -10,6 +10,7 @@ Convention (DESIGN §1): camera twist ``v_c = (v, w)`` (linear first) in the cam
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -26,25 +27,22 @@ def point_interaction(xy: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
         ``v_c`` in [m/s, rad/s] and ``ṡ`` in [1/s].
     """
     p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-    x, y = p[:, 0], p[:, 1]
-    k = p.shape[0]
     z = np.asarray(depth, dtype=np.float64)
-    inv_z = 1.0 / (np.broadcast_to(z, x.shape) if z.ndim else np.full(k, z))
-    xy_ = x * y
-    # The 12 entries of each marker's two rows as contiguous rows of C, transposed at the end:
-    # at this size numpy's per-call cost is the whole cost, and strided writes into (k, 2, 6)
-    # cost more per call than contiguous ones.
-    C = np.empty((12, k))
-    np.negative(inv_z, out=C[0])
-    C[1] = 0.0
-    np.multiply(x, inv_z, out=C[2])
-    C[3] = xy_
-    C[4] = -(1.0 + x * x)
-    C[5] = y
-    C[6] = 0.0
-    C[7] = C[0]
-    np.multiply(y, inv_z, out=C[8])
-    C[9] = 1.0 + y * y
-    np.negative(xy_, out=C[10])
-    np.negative(x, out=C[11])
-    return C.T.reshape(2 * k, 6)
+    inv_z = 1.0 / (np.broadcast_to(z, p.shape[:1]) if z.ndim else np.full(p.shape[0], z))
+    L = np.empty((2 * p.shape[0], 6))
+    point_rows(p, inv_z, L)
+    return L
+
+
+@numba.njit(cache=True)
+def point_rows(xy: NDArray[np.float64], inv_z: NDArray[np.float64], L: NDArray[np.float64]
+               ) -> None:
+    """The rows of :func:`point_interaction` written into ``L`` (2k, 6), given ``1/Z`` (k,);
+    compiled (at these sizes numpy's per-call cost was the whole cost)."""
+    for m in range(xy.shape[0]):
+        x, y, iz = xy[m, 0], xy[m, 1], inv_z[m]
+        r = 2 * m
+        L[r, 0], L[r, 1], L[r, 2] = -iz, 0.0, x * iz
+        L[r, 3], L[r, 4], L[r, 5] = x * y, -(1.0 + x * x), y
+        L[r + 1, 0], L[r + 1, 1], L[r + 1, 2] = 0.0, -iz, y * iz
+        L[r + 1, 3], L[r + 1, 4], L[r + 1, 5] = 1.0 + y * y, -x * y, -x

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -88,20 +89,6 @@ class JointLimits:
         self.gain = float(position_gain)
         self._hi = self.q_max - self.margin  # the limits the margin leaves [rad]
         self._lo = self.q_min + self.margin
-        self._neg_v = -self.v_max
-        self._tick_dt = math.nan
-        self._tick_constants = (self.a_max, self.a_max, self.a_max, self.a_max)
-
-    def _tick(self, dt: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``a·dt`` (n,), and ``a·dt``, the braking reserve ``a·dt²/8`` and ``a·dt²`` stacked
-        twice (2, n), cached for the last dt. (Arrays of the shape they meet: broadcasting a
-        (n,) row over (2, n) costs several times the operation itself at this size.)"""
-        if dt != self._tick_dt:
-            adt = self.a_max * dt
-            self._tick_constants = (adt, np.stack([adt, adt]), np.tile(0.125 * adt * dt, (2, 1)),
-                                    np.tile(adt * dt, (2, 1)))
-            self._tick_dt = dt
-        return self._tick_constants
 
     def bounds(self, q: ArrayLike, qdot_prev: ArrayLike, dt: float) -> VelocityBounds:
         """Velocity bounds for the next tick.
@@ -111,37 +98,48 @@ class JointLimits:
             qdot_prev: the command applied over the last tick (n,) [rad/s].
             dt: tick length [s].
         """
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qdot_prev, dtype=float)
-        adt, adt2, reserve2, adt_dt2 = self._tick(dt)
-        # Row 0: distance to the upper limit, row 1: to the lower one; both rows take the same
-        # per-joint formula, so it runs once on the (2, n) stack.
-        D = np.empty((2, q.shape[0]))
-        np.subtract(self._hi, q, out=D[0])
-        np.subtract(q, self._lo, out=D[1])
-        lin = self.gain * D / dt
-        # Largest speed toward a limit D away that still stops in time: v²/2a + v·dt/2 is the
-        # stopping distance for v a whole multiple of a·dt; in between the staircase needs up
-        # to a·dt²/8 more, kept in reserve.
-        brake = adt2 * (np.sqrt(0.25 + 2.0 * np.maximum(D - reserve2, 0.0) / adt_dt2) - 0.5)
-        lim = np.minimum(lin, brake, out=lin, where=D > 0)  # toward a limit still ahead
-        v, neg_v = self.v_max, self._neg_v
-        ub = np.minimum(np.maximum(lim[0], neg_v), v)
-        lb = np.minimum(np.maximum(-lim[1], neg_v), v)
-        crossed = lb > ub
-        if crossed.any():
-            mid = 0.5 * (lb + ub)
-            lb = np.where(crossed, mid, lb)
-            ub = np.where(crossed, mid, ub)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qdot_prev, dtype=float)
+        if q.shape != self.q_min.shape or qd.shape != self.q_min.shape:
+            raise ValueError(f"q and qdot_prev must have shape {self.q_min.shape}, got {q.shape} "
+                             f"and {qd.shape}")
+        n = self.q_min.shape[0]
+        lb, ub = np.empty(n), np.empty(n)
+        _bounds(q, qd, self._lo, self._hi, self.v_max, self.a_max, self.gain, float(dt), lb, ub)
+        return VelocityBounds(lb, ub)
 
-        la = qd - adt
-        ua = qd + adt
-        lo = np.maximum(lb, la)
-        hi = np.minimum(ub, ua)
-        # Intervals that miss each other: decelerate as hard as allowed toward the safe set.
-        too_fast_up = la > ub
-        too_fast_down = ua < lb
-        if too_fast_up.any() or too_fast_down.any():
-            lo = np.where(too_fast_up, la, np.where(too_fast_down, ua, lo))
-            hi = np.where(too_fast_up, la, np.where(too_fast_down, ua, hi))
-        return VelocityBounds(lo, hi)
+
+@numba.njit(cache=True)
+def _bounds(q: FloatArray, qd: FloatArray, lo: FloatArray, hi: FloatArray, v: FloatArray,
+            a: FloatArray, gain: float, dt: float, lb: FloatArray, ub: FloatArray
+            ) -> None:
+    """The per-joint arithmetic of :meth:`JointLimits.bounds` (see the module docstring),
+    compiled: a dozen numpy calls on 6-7 joints cost 13 µs a tick."""
+    for j in range(q.shape[0]):
+        adt = a[j] * dt
+        # distance to the upper limit (side 0), then to the lower one (side 1)
+        lim_hi = lim_lo = 0.0
+        for side in range(2):
+            d = hi[j] - q[j] if side == 0 else q[j] - lo[j]
+            lim = gain * d / dt
+            if d > 0:
+                # Largest speed toward a limit d away that still stops in time: v²/2a + v·dt/2
+                # is the stopping distance for v a whole multiple of a·dt; in between the
+                # staircase needs up to a·dt²/8 more, kept in reserve.
+                brake = adt * (math.sqrt(0.25 + 2.0 * max(d - 0.125 * adt * dt, 0.0) / (adt * dt))
+                               - 0.5)
+                lim = min(lim, brake)
+            if side == 0:
+                lim_hi = lim
+            else:
+                lim_lo = lim
+        u = min(max(lim_hi, -v[j]), v[j])
+        low = min(max(-lim_lo, -v[j]), v[j])
+        if low > u:
+            low = u = 0.5 * (low + u)
+        la, ua = qd[j] - adt, qd[j] + adt
+        if la > u:  # coming in too fast: decelerate as hard as allowed toward the safe set
+            lb[j] = ub[j] = la
+        elif ua < low:
+            lb[j] = ub[j] = ua
+        else:
+            lb[j], ub[j] = max(low, la), min(u, ua)

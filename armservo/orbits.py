@@ -15,16 +15,15 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from armservo._validate import check_shape
 from armservo.fits import TrajectoryFit
 
 FloatArray = NDArray[np.float64]
-
-_EYE9 = np.eye(9)
-
 
 def reference_depths(params: FloatArray, ref_phase: float | None) -> FloatArray:
     """Homogeneous depths (k,) ``w = H[2]·[cos τ, sin τ, 1]`` of projective trajectories (k, 3, 3)
@@ -67,12 +66,33 @@ def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
     """Projective parameters (k, 3, 3) of the world orbits ``M`` (:func:`world_orbits`) seen
     from camera ``camera_pose``: ``X = Rᵀ(M u - p) = (RᵀM - Rᵀp e₃ᵀ) u``, so ``H ∝ RᵀM - Rᵀp e₃ᵀ``,
     normalised like a fit (unit Frobenius norm, ``H[2, 2] > 0``)."""
-    Rt = np.asarray(camera_pose.rotation).T
-    H = _rotate(Rt, M)
-    H[:, :, 2] -= Rt @ np.asarray(camera_pose.translation)
-    norm = np.sqrt(np.einsum("kij,kij->k", H, H))
-    H /= np.where(H[:, 2, 2] < 0.0, -norm, norm)[:, None, None]
+    M = np.asarray(M, dtype=float)
+    check_shape(M, (None, 3, 3), "M")
+    H = np.empty((M.shape[0], 3, 3))
+    _in_camera(M, np.asarray(camera_pose.rotation),
+               np.asarray(camera_pose.translation), H)
     return H
+
+
+@numba.njit(cache=True)
+def _in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray
+               ) -> None:
+    """The loops of :func:`orbits_in_camera`, compiled."""
+    for m in range(M.shape[0]):
+        ss = 0.0
+        for i in range(3):
+            for a in range(3):
+                v = R[0, i] * M[m, 0, a] + R[1, i] * M[m, 1, a] + R[2, i] * M[m, 2, a]
+                if a == 2:
+                    v -= R[0, i] * p[0] + R[1, i] * p[1] + R[2, i] * p[2]
+                H[m, i, a] = v
+                ss += v * v
+        norm = math.sqrt(ss)
+        if H[m, 2, 2] < 0.0:
+            norm = -norm
+        for i in range(3):
+            for a in range(3):
+                H[m, i, a] /= norm
 
 
 def ray_sums(rays: FloatArray, positions: FloatArray, phases: FloatArray
@@ -83,8 +103,8 @@ def ray_sums(rays: FloatArray, positions: FloatArray, phases: FloatArray
     ``p_j`` at phase φ_j, misses its orbit point by ``P_j (M u_j - p_j)`` [m], where
     ``P_j = I - r_j r_jᵀ / r_jᵀr_j`` keeps the part orthogonal to the ray: linear in M. The least
     squares over the samples has the normal equations ``Σ (u_j u_jᵀ ⊗ P_j) m = Σ u_j ⊗ P_j p_j``
-    with ``m[(a, i)] = M[i, a]``; they add up over frames, so a window's sums are updated by
-    adding each new frame's. Unseen samples (NaN rays) add nothing.
+    with ``m[3a + i] = M[i, a]``; they add up over frames, so a window's sums are updated by
+    adding each new frame's (:func:`add_ray_sums`). Unseen samples (NaN rays) add nothing.
 
     Args:
         rays: (k, n, 3) world-frame rays ``R [x, y, 1]`` (any length) of k markers in n frames.
@@ -92,44 +112,135 @@ def ray_sums(rays: FloatArray, positions: FloatArray, phases: FloatArray
         phases: (n,) phases φ [rad].
 
     Returns:
-        ``T`` (k, 9, 9) holding ``Σ u_a u_b P_il`` at ``[(a, b), (i, l)]`` (the layout the sum
-        is made in; :func:`orbits_from_rays` reorders it) and ``c`` (k, 3, 3) holding
-        ``Σ u_a (P p)_i`` at ``[a, i]``.
+        ``A`` (k, 9, 9), the normal matrices ``Σ u_a u_b P_il`` at ``[3a + i, 3b + l]``, and
+        ``c`` (k, 3, 3), ``Σ u_a (P p)_i`` at ``[a, i]``: new arrays.
     """
-    k, n, _ = rays.shape
-    # coordinate-major (3, n, k) layouts: numpy's loops then run over n·k contiguous values,
-    # not over 3-vectors (several times faster), and each sum over the frames is a product
-    seen = rays[..., 2].T == rays[..., 2].T  # (n, k), not NaN
-    r = np.where(seen, rays.transpose(2, 1, 0), 0.0)
-    w = seen / np.where(seen, np.einsum("ink,ink->nk", r, r), 1.0)  # 1 / r·r, 0 unseen
-    U = np.ones((3, n))
-    np.cos(phases, out=U[0])
-    np.sin(phases, out=U[1])
-    uu = (U[:, None, :] * U[None, :, :]).reshape(9, n)
-    # P = I - r rᵀ / r·r; the identity's part is the seen frames' u uᵀ on the (i, i) entries
-    rr = (r[:, None] * (r * w)[None, :]).reshape(9, n, k)
-    T = np.matmul(uu, rr)  # (9 (i, l), 9 (a, b), k)
-    np.negative(T, out=T)
-    T[::4] += uu @ seen.astype(float)  # rows 0, 4, 8: (i, l) = (0, 0), (1, 1), (2, 2)
-    rp = np.einsum("ink,ni->nk", r, positions)
-    Pp = seen * positions.T[:, :, None] - r * (rp * w)  # (3, n, k)
-    return T.transpose(2, 1, 0), np.matmul(U, Pp).transpose(2, 1, 0)
+    k = rays.shape[0]
+    A, c = np.zeros((k, 9, 9)), np.zeros((k, 3, 3))
+    add_ray_sums(A, c, rays, positions, phases)
+    return A, c
 
 
-def orbits_from_rays(T: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float
+def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
+                 phases: FloatArray) -> None:
+    """Add the sums of :func:`ray_sums` of these frames to ``A`` (k, 9, 9) and ``c`` (k, 3, 3)
+    in place (a window's sums updated with the frames since)."""
+    check_shape(rays, (None, None, 3), "rays")
+    k, n = rays.shape[:2]
+    check_shape(positions, (n, 3), "positions")
+    check_shape(phases, (n,), "phases")
+    check_shape(A, (k, 9, 9), "A")
+    check_shape(c, (k, 3, 3), "c")
+    _accumulate(A, c, rays, np.ascontiguousarray(positions, dtype=float), np.cos(phases),
+                np.sin(phases))
+
+
+@numba.njit(cache=True)
+def _accumulate(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
+                cos_ph: FloatArray, sin_ph: FloatArray) -> None:
+    """The loops of :func:`add_ray_sums`, compiled: a frame and a marker at a time (numpy's
+    version spent 40 µs of a 16-marker frame on allocating and broadcasting (9, n, k)
+    temporaries)."""
+    k, n = rays.shape[0], rays.shape[1]
+    P = np.empty((3, 3))
+    Pp = np.empty(3)
+    uu = np.empty((3, 3))
+    for j in range(n):
+        u0, u1 = cos_ph[j], sin_ph[j]
+        uu[0, 0], uu[0, 1], uu[0, 2] = u0 * u0, u0 * u1, u0
+        uu[1, 1], uu[1, 2], uu[2, 2] = u1 * u1, u1, 1.0
+        uu[1, 0], uu[2, 0], uu[2, 1] = uu[0, 1], uu[0, 2], uu[1, 2]
+        p0, p1, p2 = positions[j, 0], positions[j, 1], positions[j, 2]
+        for m in range(k):
+            r0, r1, r2 = rays[m, j, 0], rays[m, j, 1], rays[m, j, 2]
+            if r2 != r2:  # unseen (NaN)
+                continue
+            w = 1.0 / (r0 * r0 + r1 * r1 + r2 * r2)
+            rw = (r0 * w, r1 * w, r2 * w)
+            r = (r0, r1, r2)
+            for i in range(3):
+                for col in range(3):
+                    P[i, col] = (1.0 if i == col else 0.0) - r[i] * rw[col]
+            Pp[0] = P[0, 0] * p0 + P[0, 1] * p1 + P[0, 2] * p2
+            Pp[1] = P[1, 0] * p0 + P[1, 1] * p1 + P[1, 2] * p2
+            Pp[2] = P[2, 0] * p0 + P[2, 1] * p1 + P[2, 2] * p2
+            for a in range(3):
+                for b in range(3):
+                    ub = uu[a, b]
+                    for i in range(3):
+                        for col in range(3):
+                            A[m, 3 * a + i, 3 * b + col] += ub * P[i, col]
+                ua = uu[a, 2]
+                for i in range(3):
+                    c[m, a, i] += ua * Pp[i]
+
+
+def orbits_from_rays(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float
                      ) -> FloatArray:
-    """World orbits M (k, 3, 3) [m] that best explain the rays of :func:`ray_sums` ``(T, c)``,
+    """World orbits M (k, 3, 3) [m] that best explain the rays of :func:`ray_sums` ``(A, c)``,
     held towards ``prior`` (k, 3, 3).
 
     Minimises ``Σ_j |P_j (M u_j - p_j)|² + μ |M - prior|²`` per marker, ``μ = prior_weight ·
-    tr(A) / 9`` (A the normal matrix; each seen sample adds ``|u|²·tr P = 4`` to its trace).
+    tr(A) / 9`` (each seen sample adds ``|u|²·tr P = 4`` to the trace of its normal matrix A).
     The rays fix M up to what a camera that barely moved cannot see, the depth: scaling an
     orbit about the camera leaves its image unchanged. The prior fixes that direction, and
-    weighs little against the rays elsewhere. A marker without rays gets its prior.
+    weighs little against the rays elsewhere. A marker without rays gets its prior. Each
+    ``(A + μI) m = c + μ prior`` is solved by Cholesky (positive definite: A is a sum of
+    positive semi-definite terms and μ > 0); a marker whose factorisation breaks down (not
+    finite) gets its prior.
     """
-    k = T.shape[0]
-    A = T.reshape(k, 3, 3, 3, 3).transpose(0, 1, 3, 2, 4).reshape(k, 9, 9)
-    mu = prior_weight / 9.0 * np.trace(A, axis1=1, axis2=2) + 1e-12
-    rhs = c.reshape(k, 9) + mu[:, None] * prior.transpose(0, 2, 1).reshape(k, 9)
-    m = np.linalg.solve(A + mu[:, None, None] * _EYE9, rhs[..., None])[..., 0]
-    return np.ascontiguousarray(m.reshape(k, 3, 3).transpose(0, 2, 1))
+    prior = np.asarray(prior, dtype=float)
+    k = prior.shape[0]
+    check_shape(prior, (k, 3, 3), "prior")
+    check_shape(A, (k, 9, 9), "A")
+    check_shape(c, (k, 3, 3), "c")
+    out = np.empty_like(prior)
+    _solve_orbits(A, c, prior, float(prior_weight), out)
+    return out
+
+
+@numba.njit(cache=True)
+def _solve_orbits(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float,
+                  out: FloatArray) -> None:
+    """The per-marker 9x9 Cholesky solves of :func:`orbits_from_rays`, compiled."""
+    L = np.empty((9, 9))
+    x = np.empty(9)
+    for m in range(A.shape[0]):
+        tr = 0.0
+        for d in range(9):
+            tr += A[m, d, d]
+        mu = prior_weight / 9.0 * tr + 1e-12
+        for a in range(3):
+            for i in range(3):
+                x[3 * a + i] = c[m, a, i] + mu * prior[m, i, a]
+        ok = True
+        for i in range(9):  # L Lᵀ = A + μI, lower triangle
+            for j in range(i + 1):
+                s = A[m, i, j] + (mu if i == j else 0.0)
+                for q in range(j):
+                    s -= L[i, q] * L[j, q]
+                if i == j:
+                    if not s > 0.0:
+                        ok = False
+                        break
+                    L[i, i] = math.sqrt(s)
+                else:
+                    L[i, j] = s / L[j, j]
+            if not ok:
+                break
+        if ok:
+            for i in range(9):  # L y = b
+                s = x[i]
+                for q in range(i):
+                    s -= L[i, q] * x[q]
+                x[i] = s / L[i, i]
+            for i in range(8, -1, -1):  # Lᵀ m = y
+                s = x[i]
+                for q in range(i + 1, 9):
+                    s -= L[q, i] * x[q]
+                x[i] = s / L[i, i]
+            for d in range(9):
+                ok = ok and math.isfinite(x[d])
+        for a in range(3):
+            for i in range(3):
+                out[m, i, a] = x[3 * a + i] if ok else prior[m, i, a]

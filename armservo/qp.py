@@ -15,6 +15,7 @@ import enum
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 import osqp
 import qpsolvers
@@ -23,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
 from armservo._linalg import spd_solve
+from armservo._validate import check_shape
 from armservo.limits import VelocityBounds
 
 FloatArray = NDArray[np.float64]
@@ -81,17 +83,36 @@ def task_cost(
         nullspace: (r, n) basis N; None means the identity (plain posture regularisation).
         weights: (m,) diagonal of W, default ones.
     """
-    n = J.shape[1]
-    Jw = J if weights is None else J * weights[:, None]
-    ew = e if weights is None else e * weights
-    H = Jw.T @ Jw + damping * np.eye(n)
-    g = gain * (Jw.T @ ew)
-    if posture_weight > 0:
-        NtN = np.eye(n) if nullspace is None else nullspace.T @ nullspace
-        H = H + posture_weight * NtN
-        if qdot_posture is not None:
-            g = g - posture_weight * (NtN @ qdot_posture)
+    J = np.asarray(J, dtype=float)
+    e = np.asarray(e, dtype=float)
+    check_shape(J, (None, None), "J")
+    m, n = J.shape
+    check_shape(e, (m,), "e")
+    if weights is not None:
+        J, e = J * weights[:, None], e * weights
+    N = np.eye(n) if nullspace is None else np.asarray(nullspace, dtype=float)
+    check_shape(N, (None, n), "nullspace")
+    H, g = np.empty((n, n)), np.empty(n)
+    qp = np.zeros(n) if qdot_posture is None else np.asarray(qdot_posture, dtype=float)
+    check_shape(qp, (n,), "qdot_posture")
+    _cost(J, e, float(gain), float(damping), float(posture_weight), qp, N, H, g)
     return H, g
+
+
+@numba.njit(cache=True)
+def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_weight: float,
+          qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray
+          ) -> None:
+    """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
+    (ten small numpy calls before)."""
+    H[:] = J.T @ J
+    g[:] = gain * (J.T @ e)
+    for i in range(H.shape[0]):
+        H[i, i] += damping
+    if posture_weight > 0 and N.shape[0] > 0:
+        NtN = N.T @ N
+        H += posture_weight * NtN
+        g -= posture_weight * (NtN @ qdot_posture)
 
 
 def available_solvers() -> list[str]:

@@ -21,10 +21,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armservo._linalg import spd_solve, sym_eig
+from armservo._linalg import spd_solve
 from armservo._validate import as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
@@ -404,13 +405,27 @@ class VisualServo:
 
     def _nullspace(self, J: FloatArray) -> FloatArray:
         """Orthonormal basis (r, n) of the null space of the task Jacobian."""
-        # The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
-        # ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e.
-        # σ² > 1e-12 σ²_max, well above the eigenvalues' round-off (~1e-16 σ²_max).
-        lam, V = sym_eig(J.T @ J)
-        null = int(np.count_nonzero(lam <= 1e-12 * max(float(lam[-1]), 1e-24))) if lam.size else 0
-        return V[:, :null].T
+        return _nullspace(np.asarray(J, dtype=float))
 
     def bounds(self, q: ArrayLike) -> VelocityBounds:
         """The velocity bounds the next step would use at posture q (for inspection)."""
         return self.limits.bounds(self.arm.check_q(q), self._qdot_prev, self.dt)
+
+
+@numba.njit(cache=True)
+def _nullspace(J: FloatArray) -> FloatArray:
+    """Orthonormal basis (r, n) of the null space of J (m, n), compiled.
+
+    The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
+    ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max,
+    well above the eigenvalues' round-off (~1e-16 σ²_max)."""
+    n = J.shape[1]
+    if n == 0:
+        return np.empty((0, 0))
+    lam, V = np.linalg.eigh(J.T @ J)
+    tol = 1e-12 * max(lam[-1], 1e-24)
+    null = 0
+    for i in range(n):
+        if lam[i] <= tol:
+            null += 1
+    return np.ascontiguousarray(V[:, :null].T)

@@ -18,6 +18,7 @@ import warnings
 from dataclasses import dataclass, replace
 from typing import Literal, NamedTuple
 
+import numba
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
@@ -28,11 +29,12 @@ from armservo.fits import (
     TrajectoryFit,
     estimate_omega,
     fit_trajectories,
+    point_at,
     static_fit,
     still_markers,
-    trajectory_point,
 )
 from armservo.orbits import (
+    add_ray_sums,
     orbits_from_rays,
     orbits_in_camera,
     ray_sums,
@@ -124,16 +126,12 @@ class TraceBuffer:
 
     def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
         """Store one frame: time [s], (k, 2) normalised points (NaN rows unseen), world <- camera."""
-        i, j = self._head, self._head + self.capacity
+        i = self._head
         xy = np.asarray(xy, dtype=float)
-        R = np.asarray(camera_pose.rotation)
-        p = np.asarray(camera_pose.translation)
-        # R [x, y, 1]ᵀ as rows: x R[:, 0] + y R[:, 1] + R[:, 2] (NaN rows stay NaN)
-        ray = xy @ R[:, :2].T + R[:, 2]
-        self._t[i] = self._t[j] = t
-        self._xy[:, i] = self._xy[:, j] = xy
-        self._ray[:, i] = self._ray[:, j] = ray
-        self._p[i] = self._p[j] = p
+        if xy.shape != (self.k, 2):
+            raise ValueError(f"xy must have shape ({self.k}, 2), got {xy.shape}")
+        _store(self._t, self._xy, self._ray, self._p, i, self.capacity, float(t), xy,
+               np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation))
         self._head = (i + 1) % self.capacity
         self._n = min(self._n + 1, self.capacity)
 
@@ -201,6 +199,44 @@ class TraceBuffer:
         return out
 
 
+@numba.njit(cache=True)
+def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray, i: int,
+           capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray
+           ) -> None:
+    """One frame into slots i and i + capacity of the buffer's arrays, with its world-frame
+    rays ``R [x, y, 1]ᵀ = x R[:, 0] + y R[:, 1] + R[:, 2]`` (NaN rows stay NaN); compiled."""
+    for j in (i, i + capacity):
+        times[j] = t
+        for a in range(3):
+            positions[j, a] = p[a]
+        for m in range(xy.shape[0]):
+            x, y = xy[m, 0], xy[m, 1]
+            xys[m, j, 0], xys[m, j, 1] = x, y
+            for a in range(3):
+                rays[m, j, a] = x * R[a, 0] + y * R[a, 1] + R[a, 2]
+
+
+@numba.njit(cache=True)
+def _misses(params: FloatArray, projective: bool, c: float, s: float, xy: FloatArray,
+            fitted: NDArray[np.bool_], trusted: NDArray[np.bool_]
+            ) -> tuple[int, float]:
+    """How a fit at phase φ (``c, s = cos φ, sin φ``) explains a frame ``xy`` (k, 2) (NaN rows
+    unseen): -1 if a marker seen is not ``fitted``; else the number of ``trusted`` markers
+    seen and the sum of their squared misses [normalised units²]; compiled."""
+    x, d = np.empty((xy.shape[0], 2)), np.empty((xy.shape[0], 2))
+    point_at(params, c, s, projective, x, d)
+    n, sq = 0, 0.0
+    for m in range(xy.shape[0]):
+        if xy[m, 0] != xy[m, 0]:  # unseen
+            continue
+        if not fitted[m]:
+            return -1, 0.0
+        if trusted[m]:
+            n += 1
+            sq += (x[m, 0] - xy[m, 0]) ** 2 + (x[m, 1] - xy[m, 1]) ** 2
+    return n, sq
+
+
 class TraceStatus(str, enum.Enum):
     """Whether the traces can be trusted this frame."""
 
@@ -256,7 +292,7 @@ class _Carried(NamedTuple):
 class _RaySums(NamedTuple):
     """The carried fit's window and the frames since, as :func:`ray_sums`, over ``frames``."""
 
-    T: FloatArray
+    A: FloatArray
     c: FloatArray
     frames: int
 
@@ -855,18 +891,16 @@ class TraceEstimator:
         fit = est.fit
         assert fit is not None
         t, xy = self.buffer.newest()
-        seen = xy[:, 0] == xy[:, 0]  # not NaN
-        if (seen > fit.valid).any():  # seen and not fitted
+        phase = fit.omega * (t - fit.t_ref)
+        n, sq = _misses(fit.params, fit.model == "projective", math.cos(phase), math.sin(phase),
+                        xy, fit.valid, est.valid)
+        if n < 0:  # a marker seen and not fitted
             return False
         if self.carry_innovation is None:
             return True
-        use = seen & est.valid
-        n = int(np.count_nonzero(use))
         if n == 0:
             return False  # nothing trusted to judge the carried fit by
-        params, xy = (fit.params, xy) if n == self.k else (fit.params[use], xy[use])
-        d = trajectory_point(fit.model, params, fit.omega * (t - fit.t_ref))[0] - xy
-        return float(np.vdot(d, d)) <= n * self.carry_innovation ** 2  # RMS over those
+        return sq <= n * self.carry_innovation ** 2  # RMS over those
 
     def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
@@ -885,7 +919,7 @@ class TraceEstimator:
         if frames > len(self.buffer):
             return None
         sums = self._update_sums(frames)
-        M = orbits_from_rays(sums.T, sums.c, carried.orbits, self.fold_prior)
+        M = orbits_from_rays(sums.A, sums.c, carried.orbits, self.fold_prior)
         span = self.buffer.newest()[0] - (est.fit.t_ref - est.span_s)
         return self._seen_from(M, camera_pose, frames, span, folded=True)
 
@@ -912,11 +946,11 @@ class TraceEstimator:
         assert self._carried is not None
         f = self._carried.estimate.fit
         assert f is not None
-        done = 0 if self._sums is None else self._sums.frames
-        rays, positions = self.buffer.rays(frames - done)
-        T, c = ray_sums(rays, positions, f.omega * (self.buffer.times(frames - done) - f.t_ref))
-        if self._sums is not None:
-            T += self._sums.T
-            c += self._sums.c
-        self._sums = _RaySums(T, c, frames)
+        rays, positions = self.buffer.rays(frames - (0 if self._sums is None else self._sums.frames))
+        phases = f.omega * (self.buffer.times(positions.shape[0]) - f.t_ref)
+        if self._sums is None:
+            self._sums = _RaySums(*ray_sums(rays, positions, phases), frames)
+        else:  # (the arrays are the estimator's own: added to in place)
+            add_ray_sums(self._sums.A, self._sums.c, rays, positions, phases)
+            self._sums = self._sums._replace(frames=frames)
         return self._sums

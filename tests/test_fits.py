@@ -725,3 +725,10 @@ def test_random_inputs_never_raise_or_produce_nan(
     est = estimate_omega(t, xy, 0.1, 30.0, omega_init=omega or None, model=model)  # type: ignore[arg-type]
     assert math.isfinite(est.omega) and not math.isnan(est.residual)
     assert isinstance(est.status, FitStatus)
+
+
+def test_single_phase_evaluation_checks_the_parameters_shape() -> None:
+    with pytest.raises(ValueError, match="params"):
+        trajectory_point("projective", np.zeros((2, 2, 3)), 0.0)
+    with pytest.raises(ValueError, match="params"):
+        trajectory_point("harmonic", np.zeros((2, 3)), 0.0)

@@ -9,9 +9,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from armservo.fits import trajectory_points
 from armservo.interaction import point_interaction
 from armservo.laws import LAWS, ClassicLaw, LawInput, LawStatus, make_law
 from armservo.laws.phase import align_phase, phase_task
+from armservo.orbits import orbits_in_camera
 
 # A rigid body of 4 markers spinning about an oblique axis through c, seen by a camera at the
 # origin (camera frame = world frame at the nominal pose).
@@ -27,17 +29,24 @@ def markers_at(phase: np.ndarray) -> np.ndarray:
 
 
 def true_models(pose: pin.SE3):
-    """Exact trajectory models x̂(τ) and dx̂/dτ of the markers seen from ``pose``."""
+    """Exact images x̂(τ) (m, p, 2) of the markers seen from ``pose``, from their positions."""
 
     def predict(tau: np.ndarray) -> np.ndarray:
         X = (markers_at(np.atleast_1d(tau)) - pose.translation) @ pose.rotation
         return X[..., :2] / X[..., 2:3]
 
-    def tangent(tau: np.ndarray, h: float = 1e-6) -> np.ndarray:
-        tau = np.atleast_1d(tau)
-        return (predict(tau + h) - predict(tau - h)) / (2 * h)
+    return predict
 
-    return predict, tangent
+
+def true_params(pose: pin.SE3) -> np.ndarray:
+    """The markers' exact projective trajectories (m, 3, 3) seen from ``pose``: marker b moves on
+    ``X(φ) = c + (b - b∥) cos φ + (a × b) sin φ + b∥`` (Rodrigues, b∥ = (a·b) a), i.e.
+    ``X = M u(φ)`` with ``M = [b - b∥, a × b, c + b∥]``, imaged as ``H ∝ Rᵀ(M - p e₃ᵀ)``."""
+    M = np.empty((len(BODY), 3, 3))
+    for i, b in enumerate(BODY):
+        par = (AXIS @ b) * AXIS
+        M[i] = np.column_stack([b - par, np.cross(AXIS, b), CENTRE + par])
+    return orbits_in_camera(M, pose)
 
 
 def depths(pose: pin.SE3, tau: float) -> np.ndarray:
@@ -46,22 +55,23 @@ def depths(pose: pin.SE3, tau: float) -> np.ndarray:
 
 
 def phase_error(pose: pin.SE3, desired: np.ndarray) -> np.ndarray:
-    predict, tangent = true_models(pose)
-    return phase_task(predict, tangent, desired, 0.5, grid=360)[2]
+    return phase_task("projective", true_params(pose), desired, 0.5, grid=360)[2]
 
 
 @pytest.fixture(scope="module")
 def desired() -> np.ndarray:
-    predict, _ = true_models(pin.SE3.Identity())
+    predict = true_models(pin.SE3.Identity())
     rng = np.random.default_rng(0)
     return predict(np.array([1.1]))[:, 0, :] + rng.normal(scale=1e-5, size=(4, 2))
 
 
 def test_align_phase_finds_the_known_phase() -> None:
-    predict, tangent = true_models(pin.SE3.Identity())
+    predict, params = true_models(pin.SE3.Identity()), true_params(pin.SE3.Identity())
+    np.testing.assert_allclose(trajectory_points("projective", params, np.linspace(0, 6, 7))[0],
+                               predict(np.linspace(0, 6, 7)), atol=1e-12)
     for tau0 in (0.0, 1.0, 3.0, 5.9):
         s_star = predict(np.array([tau0]))[:, 0, :]
-        tau = align_phase(predict, tangent, s_star, grid=72)
+        tau = align_phase("projective", params, s_star, grid=72)
         assert abs((tau - tau0 + math.pi) % (2 * math.pi) - math.pi) < 1e-8
 
 
@@ -70,9 +80,9 @@ def test_phase_interaction_matrix_matches_finite_differences(desired: np.ndarray
     phase-aligned error w.r.t. the camera twist (τ* re-optimised at every perturbed pose).
     Exact at zero residual (envelope theorem); the 1e-5 residual here leaves ~1e-5 relative."""
     pose = pin.SE3.Identity()
-    predict, tangent = true_models(pose)
-    tau, _x_hat, _e, _ = phase_task(predict, tangent, desired, 0.5, grid=360)
-    _, _, _, L = phase_task(predict, tangent, desired, depths(pose, tau), grid=360)
+    params = true_params(pose)
+    tau, _x_hat, _e, _ = phase_task("projective", params, desired, 0.5, grid=360)
+    _, _, _, L = phase_task("projective", params, desired, depths(pose, tau), grid=360)
     eps = 1e-6
     for i in range(6):
         xi = np.zeros(6)
@@ -85,9 +95,9 @@ def test_phase_interaction_matrix_matches_finite_differences(desired: np.ndarray
 
 def test_phase_matrix_null_space_is_the_orbit_about_the_spin_axis(desired: np.ndarray) -> None:
     pose = pin.SE3.Identity()
-    predict, tangent = true_models(pose)
-    tau = phase_task(predict, tangent, desired, 0.5)[0]
-    _, _, _, L = phase_task(predict, tangent, desired, depths(pose, tau))
+    params = true_params(pose)
+    tau = phase_task("projective", params, desired, 0.5)[0]
+    _, _, _, L = phase_task("projective", params, desired, depths(pose, tau))
     # camera twist of a rotation about the spin axis through the centre, in the camera frame
     v_orbit = np.concatenate([np.cross(CENTRE, AXIS), AXIS])  # v = -w x c = c x w
     assert np.linalg.norm(L @ v_orbit) < 1e-6 * np.linalg.norm(L) * np.linalg.norm(v_orbit)
@@ -97,8 +107,8 @@ def test_phase_matrix_null_space_is_the_orbit_about_the_spin_axis(desired: np.nd
 
 
 def test_phase_matrix_with_a_depth_estimate_keeps_the_symmetry_exact(desired: np.ndarray) -> None:
-    predict, tangent = true_models(pin.SE3.Identity())
-    _, _, _, L = phase_task(predict, tangent, desired, 0.4)  # wrong depth on purpose
+    params = true_params(pin.SE3.Identity())
+    _, _, _, L = phase_task("projective", params, desired, 0.4)  # wrong depth on purpose
     S = np.linalg.svd(L, compute_uv=False)
     assert S[5] < 1e-12 * S[0] and S[4] > 1e-3 * S[0]
 
@@ -133,3 +143,11 @@ def test_classic_law_error_and_hidden_markers() -> None:
     xy[1] = np.nan
     out = law.compute(LawInput(0.0, xy, des, 0.4, pin.SE3.Identity(), np.zeros(7)))
     assert out.status is LawStatus.TOO_FEW_MARKERS and not out.active
+
+
+def test_phase_task_checks_the_shapes() -> None:
+    params = true_params(pin.SE3.Identity())
+    with pytest.raises(ValueError, match="desired"):
+        phase_task("projective", params, np.zeros((3, 2)), 0.5)
+    with pytest.raises(ValueError, match="params"):
+        align_phase("harmonic", params, np.zeros((4, 2)))

@@ -730,3 +730,37 @@ def test_a_fallback_that_is_not_optimal_fails_to_the_rest_command() -> None:
     np.testing.assert_array_equal(res.qdot, bounds.rest_command())
     # a backend that solves it returns the optimum
     np.testing.assert_allclose(QPSolver(6, "osqp").solve(H, g, bounds).qdot, optimum, atol=1e-9)
+
+
+def test_task_cost_with_a_null_space_and_weights_is_the_documented_quadratic() -> None:
+    """``½‖W(J q̇ + λe)‖² + ½μ‖q̇‖² + ½ε‖N(q̇ - q̇_posture)‖²`` up to a constant."""
+    rng = np.random.default_rng(6)
+    J, e, qp_ = rng.normal(size=(5, 4)), rng.normal(size=5), rng.normal(size=4)
+    N, w = np.linalg.qr(rng.normal(size=(4, 2)))[0].T, rng.uniform(0.5, 2.0, size=5)
+    lam, mu, eps = 0.7, 0.02, 0.4
+    H, g = task_cost(J, e, lam, mu, eps, qp_, N, w)
+    const = 0.5 * np.sum((w * lam * e) ** 2) + 0.5 * eps * np.sum((N @ qp_) ** 2)
+    for _ in range(5):
+        x = rng.normal(size=4)
+        cost = (0.5 * np.sum((w * (J @ x + lam * e)) ** 2) + 0.5 * mu * x @ x
+                + 0.5 * eps * np.sum((N @ (x - qp_)) ** 2))
+        assert 0.5 * x @ H @ x + g @ x + const == pytest.approx(cost, rel=1e-12)
+
+
+def test_wrong_shapes_raise_naming_the_argument() -> None:
+    """Bounds and cost are compiled loops that do not check their indices: shapes are checked
+    first."""
+    limits = JointLimits(-np.ones(3), np.ones(3), np.ones(3), np.ones(3))
+    with pytest.raises(ValueError, match="q and qdot_prev"):
+        limits.bounds(np.zeros(2), np.zeros(3), 0.01)
+    with pytest.raises(ValueError, match="q and qdot_prev"):
+        limits.bounds(np.zeros(3), np.zeros(4), 0.01)
+    J, e = np.ones((4, 3)), np.ones(4)
+    with pytest.raises(ValueError, match="e must"):
+        task_cost(J, e[:3], 1.0, 0.0)
+    with pytest.raises(ValueError, match="J must"):
+        task_cost(np.ones(4), e, 1.0, 0.0)
+    with pytest.raises(ValueError, match="nullspace"):
+        task_cost(J, e, 1.0, 0.0, 0.1, np.zeros(3), np.ones((1, 2)))
+    with pytest.raises(ValueError, match="qdot_posture"):
+        task_cost(J, e, 1.0, 0.0, 0.1, np.zeros(2))

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from armservo.orbits import orbits_from_rays, ray_sums
+from armservo.orbits import add_ray_sums, orbits_from_rays, orbits_in_camera, ray_sums
 
 
 def _orbits(rng: np.random.Generator, k: int) -> np.ndarray:
@@ -105,7 +106,48 @@ def test_one_frame_adds_two_equations_per_seen_marker(n: int) -> None:
     M = _orbits(rng, 2)
     phases = rng.uniform(0, 6, size=n)
     positions = rng.normal(scale=0.05, size=(n, 3))
-    T, _ = ray_sums(_rays(M, phases, positions, rng), positions, phases)
-    A = T.reshape(2, 3, 3, 3, 3).transpose(0, 1, 3, 2, 4).reshape(2, 9, 9)
+    A, _ = ray_sums(_rays(M, phases, positions, rng), positions, phases)
     np.testing.assert_allclose(np.trace(A, axis1=1, axis2=2), 4.0 * n)
     assert np.all(np.linalg.matrix_rank(A, tol=1e-9) == min(2 * n, 9))
+
+
+def test_the_solve_is_that_of_the_documented_normal_equations() -> None:
+    """``(A + μI) m = c + μ prior`` with ``μ = w·tr(A)/9`` and ``m[3a + i] = M[i, a]``, against a
+    dense solve; a marker whose normal matrix is not finite gets its prior."""
+    rng = np.random.default_rng(4)
+    M = _orbits(rng, 3)
+    phases = rng.uniform(0, 6, size=25)
+    positions = rng.normal(scale=0.05, size=(25, 3))
+    A, c = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    prior = M + 0.02
+    got = orbits_from_rays(A, c, prior, 0.1)
+    for i in range(3):
+        mu = 0.1 * np.trace(A[i]) / 9.0 + 1e-12
+        m = np.linalg.solve(A[i] + mu * np.eye(9), c[i].ravel() + mu * prior[i].T.ravel())
+        np.testing.assert_allclose(got[i], m.reshape(3, 3).T, rtol=1e-10, atol=1e-12)
+    A[1, 0, 0] = np.nan
+    got = orbits_from_rays(A, c, prior, 0.1)
+    np.testing.assert_array_equal(got[1], prior[1])
+    assert np.isfinite(got).all()
+
+
+def test_wrong_shapes_raise_naming_the_argument() -> None:
+    """The sums and the solve are compiled loops that do not check their indices: the Python
+    functions check the shapes first."""
+    rng = np.random.default_rng(5)
+    rays, positions, phases = rng.normal(size=(2, 4, 3)), rng.normal(size=(4, 3)), np.zeros(4)
+    A, c = ray_sums(rays, positions, phases)
+    with pytest.raises(ValueError, match="positions"):
+        ray_sums(rays, positions[:3], phases)
+    with pytest.raises(ValueError, match="phases"):
+        ray_sums(rays, positions, phases[:3])
+    with pytest.raises(ValueError, match="rays"):
+        ray_sums(rays[..., :2], positions, phases)
+    with pytest.raises(ValueError, match="A"):
+        add_ray_sums(A[:1], c, rays, positions, phases)
+    with pytest.raises(ValueError, match="prior"):
+        orbits_from_rays(A, c, np.zeros((2, 3)), 1e-3)
+    with pytest.raises(ValueError, match="c"):
+        orbits_from_rays(A, c[:1], np.zeros((2, 3, 3)), 1e-3)
+    with pytest.raises(ValueError, match="M"):
+        orbits_in_camera(np.zeros((2, 3)), pin.SE3.Identity())

@@ -410,7 +410,7 @@ def _fast_sideways(**options: object
             assert n == e.n_frames
             rays, positions = est.buffer.rays(n)
             want = orbits_mod.ray_sums(rays, positions, f.omega * (est.buffer.times(n) - f.t_ref))
-            for got, w in zip((est._sums.T, est._sums.c), want, strict=True):
+            for got, w in zip((est._sums.A, est._sums.c), want, strict=True):
                 np.testing.assert_allclose(got, w, rtol=1e-9, atol=1e-9)
         times = ti + np.linspace(0.0, 2 * math.pi / rate, 12)
         true = np.stack([project(p, cam) for p in circle_points(times, rate)], axis=1)

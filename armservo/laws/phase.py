@@ -18,100 +18,122 @@ the spin axis. No ellipse axes are needed, so edge-on traces are fine.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
 
-from armservo._linalg import sym_eig
-from armservo.fits import trajectory_point, trajectory_points
-from armservo.interaction import point_interaction
+from armservo._validate import check_shape
+from armservo.fits import AnyModel, point_at, trajectory_points
+from armservo.interaction import point_rows
 from armservo.laws.base import LawInput, LawOutput, LawStatus
 from armservo.laws.trajectory import TrajectoryLaw
 from armservo.traces import TraceEstimate
 
-Point = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
-
-def _point_from(predict: Any, tangent: Any) -> Point:
-    """A single-phase evaluator ``τ -> (x̂ (k, 2), dx̂/dτ (k, 2))`` from array callables."""
-    def point(tau: float) -> tuple[np.ndarray, np.ndarray]:
-        at = np.array([tau])
-        return predict(at)[:, 0, :], tangent(at)[:, 0, :]
-    return point
-
-
-def align_phase(predict: Any, tangent: Any, desired: np.ndarray, grid: int = 72,
-                iterations: int = 4, point: Point | None = None) -> float:
-    """Phase τ* [rad] minimising ``Σ_i ‖x̂_i(τ) - s*_i‖²``.
+def align_phase(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int = 72,
+                iterations: int = 4) -> float:
+    """Phase τ* [rad] minimising ``Σ_i ‖x̂_i(τ) - s*_i‖²`` over the trajectories
+    ``params`` (k, ·, 3) of ``model`` (:func:`~armservo.fits.trajectory_points`): the best of
+    ``grid`` phases over one period, refined by ``iterations`` Gauss-Newton steps.
 
     Args:
-        predict: callable phase (m,) -> (k, m, 2).
-        tangent: callable phase (m,) -> (k, m, 2), d x̂/dτ.
-        desired: (k, 2).
+        model: the trajectory model of ``params``.
+        params: (k, ·, 3) trajectory parameters.
+        desired: (k, 2) desired normalised points.
         grid: grid points over one period.
         iterations: Gauss-Newton refinements.
-        point: faster single-phase evaluator ``τ -> (x̂, dx̂/dτ)`` for the refinements
-            (default: from ``predict`` and ``tangent``).
     """
-    return _align(predict, point or _point_from(predict, tangent), desired, grid, iterations)[0]
+    return _align(model, params, desired, grid, iterations, None)[0]
 
 
-def _align(predict: Any, point: Point, desired: np.ndarray, grid: int, iterations: int,
-           start: float | None = None) -> tuple[float, np.ndarray, np.ndarray]:
-    """τ* and ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) from the last evaluation; from the grid's best
-    phase, or from ``start`` [rad] (a warm start: no grid) when given."""
+def _align(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int,
+           iterations: int, start: float | None
+           ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """τ*, ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) and ``desired`` as a float array: refined from the
+    grid's best phase, or from ``start`` [rad] (a warm start: no grid) when given. ValueError
+    for ``params`` not (k, ·, 3) or ``desired`` not (k, 2)."""
+    params = np.ascontiguousarray(params, dtype=float)
+    desired = np.ascontiguousarray(desired, dtype=float)
+    check_shape(params, (None, 3 if model == "projective" else 2, 3), "params")
+    check_shape(desired, (params.shape[0], 2), "desired")
     if start is None:
         taus = np.arange(grid) * (2 * np.pi / grid)
-        cost = np.sum((predict(taus) - desired[:, None, :]) ** 2, axis=(0, 2))
-        tau = float(taus[int(np.argmin(cost))])
-    else:
-        tau = float(start)
-    step_max = 2 * np.pi / grid
-    x, d = point(tau)
+        x = trajectory_points(model, params, taus, tangent=False)[0]
+        start = float(taus[int(np.argmin(np.sum((x - desired[:, None, :]) ** 2, axis=(0, 2))))])
+    x, d = np.empty_like(desired), np.empty_like(desired)
+    tau = _refine(params, model == "projective", desired, float(start), iterations,
+                  2 * np.pi / grid, x, d)
+    return tau, x, d, desired
+
+
+@numba.njit(cache=True)
+def _refine(params: np.ndarray, projective: bool, desired: np.ndarray, tau: float,
+            iterations: int, step_max: float, x: np.ndarray, d: np.ndarray
+            ) -> float:
+    """Gauss-Newton steps on τ from ``tau`` (each at most ``step_max``), compiled; returns τ*
+    [rad] and leaves ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) in ``x, d``."""
+    point_at(params, math.cos(tau), math.sin(tau), projective, x, d)
     for _ in range(iterations):
-        g, h = float(np.vdot(x - desired, d)), float(np.vdot(d, d))
+        g, h = 0.0, 0.0
+        for m in range(x.shape[0]):
+            for i in range(2):
+                g += (x[m, i] - desired[m, i]) * d[m, i]
+                h += d[m, i] * d[m, i]
         if h <= 1e-300:
             break
         tau = (tau - min(max(g / h, -step_max), step_max)) % (2 * np.pi)
-        x, d = point(tau)
-    return tau, x, d
+        point_at(params, math.cos(tau), math.sin(tau), projective, x, d)
+    return tau
 
 
-def phase_task(predict: Any, tangent: Any, desired: np.ndarray, depth: float | np.ndarray,
-               grid: int = 72, point: Point | None = None, start: float | None = None
+def phase_task(model: AnyModel, params: np.ndarray, desired: np.ndarray,
+               depth: float | np.ndarray, grid: int = 72, start: float | None = None
                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """The phase-aligned task of m markers.
 
     Args:
-        predict, tangent: callables phase (p,) -> (m, p, 2), the trajectory models and d/dτ.
+        model: the trajectory model of ``params``.
+        params: (m, ·, 3) trajectory parameters (:func:`~armservo.fits.trajectory_points`).
         desired: (m, 2) desired normalised points.
         depth: depth estimate(s) [m], scalar or (m,).
         grid: phase grid of the τ* search.
-        point: faster single-phase evaluator (see :func:`align_phase`).
-        start: warm start of τ* [rad]: refine from there instead of searching the grid (for
-            a model that moved little since τ* was last found on the grid).
+        start: warm start of τ* [rad]: two refinements from there instead of a search of the
+            grid and four (for a model that moved little since τ* was last found on the grid).
 
     Returns:
         ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
     """
-    tau, x_hat, d = _align(predict, point or _point_from(predict, tangent), desired, grid,
-                           4 if start is None else 2, start)
-    t_vec = d.ravel()
+    tau, x_hat, d, desired = _align(model, params, desired, grid, 4 if start is None else 2,
+                                    start)
     e = (x_hat - desired).ravel()
-    L = point_interaction(x_hat, depth)
-    nt = math.sqrt(float(t_vec.dot(t_vec)))  # (np.linalg.norm's arithmetic, without its checks)
-    if nt > 1e-12:
-        t_hat = t_vec / nt
-        L = L - t_hat[:, None] * (t_hat @ L)[None, :]  # (np.outer's arithmetic)
-        # The projection leaves one weak direction, the orbit about the spin axis. It is
-        # exactly null only with the true depths; with Ẑ it keeps a tiny singular value that
-        # would turn fit noise into large motions along the orbit. Make the symmetry exact:
-        # L - σ₆u₆v₆ᵀ = L(I - v₆v₆ᵀ), v₆ the eigenvector of LᵀL of the smallest eigenvalue
-        # (a 6x6 eigh: cheaper than the SVD of L).
-        v = sym_eig(L.T @ L)[1][:, 0]
-        L = L - (L @ v)[:, None] * v[None, :]
+    z = np.asarray(depth, dtype=float)
+    inv_z = 1.0 / (np.broadcast_to(z, x_hat.shape[:1]) if z.ndim else np.full(x_hat.shape[0], z))
+    L = np.empty((e.size, 6))
+    _aligned_interaction(x_hat, d, inv_z, L)
     return tau, x_hat, e, L
+
+
+@numba.njit(cache=True)
+def _aligned_interaction(x_hat: np.ndarray, d: np.ndarray, inv_z: np.ndarray, L: np.ndarray
+                         ) -> None:
+    """``L = (I - t̂ t̂ᵀ) L_points(x̂, Ẑ)`` (2m, 6) with the orbit's weak direction removed,
+    written into ``L``; compiled (a dozen small numpy and LAPACK calls before).
+
+    The projection leaves one weak direction, the orbit about the spin axis. It is exactly null
+    only with the true depths; with Ẑ it keeps a tiny singular value that would turn fit noise
+    into large motions along the orbit. The symmetry is made exact: ``L - σ₆u₆v₆ᵀ = L(I -
+    v₆v₆ᵀ)``, v₆ the eigenvector of LᵀL of the smallest eigenvalue (a 6x6 eigh: cheaper than
+    the SVD of L)."""
+    point_rows(x_hat, inv_z, L)
+    t = d.ravel()
+    nt = math.sqrt(np.dot(t, t))
+    if nt <= 1e-12:
+        return
+    t = t / nt
+    L -= np.outer(t, t @ L)
+    v = np.linalg.eigh(L.T @ L)[1][:, 0]
+    L -= np.outer(L @ v, v)
 
 
 class PhaseLaw(TrajectoryLaw):
@@ -144,19 +166,8 @@ class PhaseLaw(TrajectoryLaw):
         every = bool(v.all())  # the common case: no gathers
         s_star = inp.desired if every else inp.desired[v]
         params = fit.params if every else fit.params[v]
-
-        def predict(tau: np.ndarray) -> np.ndarray:
-            return trajectory_points(fit.model, params, tau, tangent=False)[0]
-
-        def tangent(tau: np.ndarray) -> np.ndarray:
-            return trajectory_points(fit.model, params, tau)[1]
-
-        def point(tau: float) -> tuple[np.ndarray, np.ndarray]:
-            return trajectory_point(fit.model, params, tau)
-
         start = None if est.refitted else self._tau
-        tau, x_hat, e, L = phase_task(predict, tangent, s_star, inp.depth, self.grid,
-                                      point=point, start=start)
+        tau, x_hat, e, L = phase_task(fit.model, params, s_star, inp.depth, self.grid, start=start)
         self._tau = tau
         if every:
             features = x_hat
