@@ -110,8 +110,7 @@ class JointLimits:
 
 @numba.njit(cache=True)
 def _bounds(q: FloatArray, qd: FloatArray, lo: FloatArray, hi: FloatArray, v: FloatArray,
-            a: FloatArray, gain: float, dt: float, lb: FloatArray, ub: FloatArray
-            ) -> None:
+            a: FloatArray, gain: float, dt: float, lb: FloatArray, ub: FloatArray) -> None:
     """The per-joint arithmetic of :meth:`JointLimits.bounds` (see the module docstring),
     compiled: a dozen numpy calls on 6-7 joints cost 13 µs a tick."""
     for j in range(q.shape[0]):

@@ -25,6 +25,7 @@ from armservo.fits import TrajectoryFit
 
 FloatArray = NDArray[np.float64]
 
+
 def reference_depths(params: FloatArray, ref_phase: float | None) -> FloatArray:
     """Homogeneous depths (k,) ``w = H[2]·[cos τ, sin τ, 1]`` of projective trajectories (k, 3, 3)
     at the reference phase τ [rad] (None: ``H[2, 2]``, the mean over the orbit)."""
@@ -69,14 +70,12 @@ def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
     M = np.asarray(M, dtype=float)
     check_shape(M, (None, 3, 3), "M")
     H = np.empty((M.shape[0], 3, 3))
-    _in_camera(M, np.asarray(camera_pose.rotation),
-               np.asarray(camera_pose.translation), H)
+    _in_camera(M, np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation), H)
     return H
 
 
 @numba.njit(cache=True)
-def _in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray
-               ) -> None:
+def _in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray) -> None:
     """The loops of :func:`orbits_in_camera`, compiled."""
     for m in range(M.shape[0]):
         ss = 0.0
@@ -125,6 +124,7 @@ def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: Floa
                  phases: FloatArray) -> None:
     """Add the sums of :func:`ray_sums` of these frames to ``A`` (k, 9, 9) and ``c`` (k, 3, 3)
     in place (a window's sums updated with the frames since)."""
+    rays = np.asarray(rays, dtype=float)
     check_shape(rays, (None, None, 3), "rays")
     k, n = rays.shape[:2]
     check_shape(positions, (n, 3), "positions")

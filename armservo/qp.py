@@ -101,8 +101,7 @@ def task_cost(
 
 @numba.njit(cache=True)
 def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_weight: float,
-          qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray
-          ) -> None:
+          qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
     (ten small numpy calls before)."""
     H[:] = J.T @ J

@@ -201,8 +201,7 @@ class TraceBuffer:
 
 @numba.njit(cache=True)
 def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray, i: int,
-           capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray
-           ) -> None:
+           capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray) -> None:
     """One frame into slots i and i + capacity of the buffer's arrays, with its world-frame
     rays ``R [x, y, 1]ᵀ = x R[:, 0] + y R[:, 1] + R[:, 2]`` (NaN rows stay NaN); compiled."""
     for j in (i, i + capacity):
@@ -218,8 +217,7 @@ def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: Floa
 
 @numba.njit(cache=True)
 def _misses(params: FloatArray, projective: bool, c: float, s: float, xy: FloatArray,
-            fitted: NDArray[np.bool_], trusted: NDArray[np.bool_]
-            ) -> tuple[int, float]:
+            fitted: NDArray[np.bool_], trusted: NDArray[np.bool_]) -> tuple[int, float]:
     """How a fit at phase φ (``c, s = cos φ, sin φ``) explains a frame ``xy`` (k, 2) (NaN rows
     unseen): -1 if a marker seen is not ``fitted``; else the number of ``trusted`` markers
     seen and the sum of their squared misses [normalised units²]; compiled."""

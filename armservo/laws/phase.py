@@ -69,8 +69,7 @@ def _align(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int,
 
 @numba.njit(cache=True)
 def _refine(params: np.ndarray, projective: bool, desired: np.ndarray, tau: float,
-            iterations: int, step_max: float, x: np.ndarray, d: np.ndarray
-            ) -> float:
+            iterations: int, step_max: float, x: np.ndarray, d: np.ndarray) -> float:
     """Gauss-Newton steps on τ from ``tau`` (each at most ``step_max``), compiled; returns τ*
     [rad] and leaves ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) in ``x, d``."""
     point_at(params, math.cos(tau), math.sin(tau), projective, x, d)
