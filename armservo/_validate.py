@@ -68,7 +68,13 @@ def positive(value: float, name: str) -> float:
 def check_shape(arr: NDArray[np.float64], shape: tuple[int | None, ...], name: str) -> None:
     """Raise a ValueError naming ``name`` unless ``arr.shape`` matches ``shape`` (None: any
     length). For the arguments of compiled kernels, which do not check their indices."""
-    if arr.ndim != len(shape) or any(
-            s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
-        want = ", ".join("·" if s is None else str(s) for s in shape)
-        raise ValueError(f"{name} must have shape ({want}), got {arr.shape}")
+    got = arr.shape
+    if len(got) == len(shape):
+        # (a plain loop: a generator and any() cost twice as much, 15 times a tick)
+        for want, have in zip(shape, got, strict=True):
+            if want is not None and want != have:
+                break
+        else:
+            return
+    want_s = ", ".join("·" if s is None else str(s) for s in shape)
+    raise ValueError(f"{name} must have shape ({want_s}), got {got}")
