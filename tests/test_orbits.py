@@ -151,3 +151,20 @@ def test_wrong_shapes_raise_naming_the_argument() -> None:
         orbits_from_rays(A, c[:1], np.zeros((2, 3, 3)), 1e-3)
     with pytest.raises(ValueError, match="M"):
         orbits_in_camera(np.zeros((2, 3)), pin.SE3.Identity())
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 4), st.integers(0, 4), st.integers(1, 4), st.integers(0, 4),
+       st.integers(0, 4), st.integers(0, 4))
+def test_any_shapes_either_add_up_or_raise_naming_the_argument(
+        k: int, n: int, dim: int, n_pos: int, n_ph: int, k_sums: int) -> None:
+    """Whatever the shapes, the compiled sums either run (consistent shapes) or a ValueError
+    names the argument; they never read or write outside an array."""
+    rays, positions, phases = np.ones((k, n, dim)), np.ones((n_pos, 3)), np.zeros(n_ph)
+    A, c = np.zeros((k_sums, 9, 9)), np.zeros((k_sums, 3, 3))
+    if dim == 3 and n_pos == n and n_ph == n and k_sums == k:
+        add_ray_sums(A, c, rays, positions, phases)
+        assert np.isfinite(A).all() and np.isfinite(c).all()
+    else:
+        with pytest.raises(ValueError, match=r"^(rays|positions|phases|A) must"):
+            add_ray_sums(A, c, rays, positions, phases)
