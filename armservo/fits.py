@@ -43,6 +43,7 @@ __all__ = [
     "FitStatus",
     "OmegaEstimate",
     "TrajectoryFit",
+    "as_params",
     "conic_ellipses",
     "estimate_omega",
     "fit_conic",
@@ -717,12 +718,19 @@ def trajectory_point(model: AnyModel, params: FloatArray, phase: float
                      ) -> tuple[FloatArray, FloatArray]:
     """Position and tangent (k, 2) at one phase [rad]: :func:`trajectory_points` for m = 1,
     compiled (the phase law refines τ* with it every frame, the traces check a carried fit)."""
-    params = np.asarray(params, dtype=float)
-    check_shape(params, (None, 3 if model == "projective" else 2, 3), "params")
+    params = as_params(model, params)
     k = params.shape[0]
     x, d = np.empty((k, 2)), np.empty((k, 2))
     point_at(params, math.cos(phase), math.sin(phase), model == "projective", x, d)
     return x, d
+
+
+def as_params(model: AnyModel, params: ArrayLike) -> FloatArray:
+    """``params`` as the C-contiguous float (k, 3, 3) (projective) or (k, 2, 3) array the
+    compiled evaluations take; ValueError naming ``params`` for another shape."""
+    arr = np.ascontiguousarray(params, dtype=float)
+    check_shape(arr, (None, 3 if model == "projective" else 2, 3), "params")
+    return arr
 
 
 @numba.njit(cache=True)

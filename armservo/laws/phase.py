@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from armservo._validate import check_shape
-from armservo.fits import AnyModel, point_at, trajectory_points
+from armservo.fits import AnyModel, as_params, point_at, trajectory_points
 from armservo.interaction import point_rows
 from armservo.laws.base import LawInput, LawOutput, LawStatus
 from armservo.laws.trajectory import TrajectoryLaw
@@ -53,9 +53,8 @@ def _align(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int,
     """τ*, ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) and ``desired`` as a float array: refined from the
     grid's best phase, or from ``start`` [rad] (a warm start: no grid) when given. ValueError
     for ``params`` not (k, ·, 3) or ``desired`` not (k, 2)."""
-    params = np.ascontiguousarray(params, dtype=float)
+    params = as_params(model, params)
     desired = np.ascontiguousarray(desired, dtype=float)
-    check_shape(params, (None, 3 if model == "projective" else 2, 3), "params")
     check_shape(desired, (params.shape[0], 2), "desired")
     if start is None:
         taus = np.arange(grid) * (2 * np.pi / grid)
