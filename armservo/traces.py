@@ -285,6 +285,7 @@ class _Carried(NamedTuple):
     pose: pin.SE3
     depth: float
     pushes: int  # frames pushed when it was made: its window is then the newest n_frames
+    miss: float  # its own RMS miss of the newest frame when it was made [normalised] (0: none)
 
 
 class _RaySums(NamedTuple):
@@ -354,6 +355,21 @@ class TraceEstimator:
             38), 41 without the check (4 gained, 1 lost); 8 px also gave 39-41 but left
             ``on_ellipse`` about y moving. The differences are slow runs ending near the time
             limit, which this sweep does not separate.
+        carry_innovation_max: the bound of the ``carry_innovation`` check grows, up to this
+            [normalised; 0.015 is 9 px at f = 600 px], to the last refit's own RMS miss of its
+            newest frame, when that was larger: a carried or folded fit that misses the newest
+            frame by no more than the refit missed its own is kept, since a refit would do no
+            better. Where the compensation's depth is wrong (a fast approach from a far start,
+            before the depth search has found the scale) the refits of the compensated window
+            miss the frame they end on by several pixels, the folds, which triangulate the rays
+            and compensate nothing, less: on the bench's UR5 approaches (16 and 64 markers) the
+            folds missed the newest frame by 3.5-7.5 px where the refits that replaced them
+            missed it by 3.5-14 px, and 24 of 100 ticks refitted; with the bound 5 and 7 do.
+            The cap keeps a refit that is merely bad (markers at the edge of visibility, 50-90
+            px off) from letting folds as bad through (uncapped, folds 11-45 px off were kept
+            after such refits). Phase/continuous runs (the README's Status): 191 instead of 192
+            of 208 converged with 9 px, 190 with 6 px. None or ``carry_innovation``: the fixed
+            bound.
         settled_window_revolutions: the trajectories are fitted on up to this many revolutions
             [rev] of the frames over which the camera stayed within ``settled_radius`` [m] of
             where it is now (at least ``window_revolutions`` in any case): samples from a
@@ -438,6 +454,7 @@ class TraceEstimator:
         carry: bool = True,
         carry_radius: float = 0.005,
         carry_innovation: float | None = 0.005,
+        carry_innovation_max: float | None = 0.015,
         settled_window_revolutions: float = 3.0,
         settled_radius: float = 0.01,
         depth_search: bool = True,
@@ -489,6 +506,11 @@ class TraceEstimator:
             and model == "projective"
         self.carry_radius = float(carry_radius)
         self.carry_innovation = None if carry_innovation is None else float(carry_innovation)
+        self.carry_innovation_max = None if carry_innovation_max is None \
+            or self.carry_innovation is None else float(carry_innovation_max)
+        if self.carry_innovation_max is not None and not self.carry_innovation_max < math.inf:
+            raise ValueError(f"carry_innovation_max must be finite or None, got "
+                             f"{carry_innovation_max!r}")
         if not (self.carry_radius >= 0 and (self.carry_innovation is None
                                             or self.carry_innovation > 0)):
             raise ValueError(f"carry_radius must be >= 0 and carry_innovation > 0 or None, got "
@@ -830,10 +852,10 @@ class TraceEstimator:
         self._omega = omega
         self._fit_prev = fit, camera_pose.copy(), valid
         if self.carry:
-            self._carried = _Carried(
-                world_orbits(fit, camera_pose, depth, self._ref_phase),
-                TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False),
-                camera_pose.copy(), depth, self._pushes)
+            kept = TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False)
+            miss = self._miss(kept)[1] if self.carry_innovation_max is not None else 0.0
+            self._carried = _Carried(world_orbits(fit, camera_pose, depth, self._ref_phase),
+                                     kept, camera_pose.copy(), depth, self._pushes, miss)
             self._sums = None
             if self._folding:
                 # (the camera moves: the next frame will be folded in. Summing the window now,
@@ -882,23 +904,34 @@ class TraceEstimator:
         """True if the carried estimate explains the newest frame: its fit covers every marker
         seen now (a marker that came into view may be trusted by a refit), and its prediction
         at the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
-        trusted markers seen (see ``carry_innovation``). A marker whose fit the estimator
+        trusted markers seen, or within the carried refit's own miss of its newest frame where
+        that was larger, up to ``carry_innovation_max``. A marker whose fit the estimator
         distrusts (:func:`_outliers`) waits for the next ω update's refit: its window, not a
         refit, is what is wrong, and refitting every frame for it cost 26 of 300 goal ticks
         with 64 markers."""
-        fit = est.fit
-        assert fit is not None
-        t, xy = self.buffer.newest()
-        phase = fit.omega * (t - fit.t_ref)
-        n, sq = _misses(fit.params, fit.model == "projective", math.cos(phase), math.sin(phase),
-                        xy, fit.valid, est.valid)
+        n, miss = self._miss(est)
         if n < 0:  # a marker seen and not fitted
             return False
         if self.carry_innovation is None:
             return True
         if n == 0:
             return False  # nothing trusted to judge the carried fit by
-        return sq <= n * self.carry_innovation ** 2  # RMS over those
+        assert self._carried is not None
+        bound = self.carry_innovation
+        if self.carry_innovation_max is not None:
+            bound = max(bound, min(self._carried.miss, self.carry_innovation_max))
+        return miss <= bound
+
+    def _miss(self, est: TraceEstimate) -> tuple[int, float]:
+        """How the estimate's fit predicts the newest frame: -1 if a marker seen is not fitted,
+        else the number of trusted markers seen; and their RMS miss [normalised] (0 if none)."""
+        fit = est.fit
+        assert fit is not None
+        t, xy = self.buffer.newest()
+        phase = fit.omega * (t - fit.t_ref)
+        n, sq = _misses(fit.params, fit.model == "projective", math.cos(phase), math.sin(phase),
+                        xy, fit.valid, est.valid)
+        return n, math.sqrt(sq / n) if n > 0 else 0.0
 
     def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
         """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""

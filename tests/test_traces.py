@@ -379,26 +379,28 @@ def test_without_fold_a_camera_moving_farther_than_carry_radius_gets_a_refit_eve
     assert len(moving) == 29 and all(moving)
 
 
-def _fast_sideways(**options: object
+def _fast_sideways(depth: float = 0.5, **options: object
                    ) -> tuple[list[tuple[bool, bool, float, float, bool]], TraceEstimator]:
     """The camera slides sideways at 20 cm/s from 8 s (6.7 mm per frame, farther than
-    carry_radius) past 3 markers at 0.45-0.55 m, 0.5 px of noise, Ẑ = 0.5 m. Per frame from 8 s:
-    refitted, folded, the worst miss [px] of the true orbits, over the next revolution seen
-    from the current camera, by the estimate's fit and by a refit of every frame (``carry=False``),
-    and whether the fold's ray sums are ready (checked against sums made afresh); the estimator."""
+    carry_radius) past 3 markers at 0.45-0.55 m, 0.5 px of noise, Ẑ = ``depth`` [m]. Per frame
+    from 8 s: refitted, folded, the worst miss [px] of the true orbits, over the next revolution
+    seen from the current camera, by the estimate's fit and by a refit of every frame
+    (``carry=False``, the same ``depth_search``), and whether the fold's ray sums are ready
+    (checked against sums made afresh); the estimator."""
     rate = 0.8
     t = np.arange(0, 9.0, 1 / FPS)
     pts = circle_points(t, rate)
     rng = np.random.default_rng(5)
     est = TraceEstimator(3, FPS, **options)  # type: ignore[arg-type]
-    ref = TraceEstimator(3, FPS, carry=False)
+    ref = TraceEstimator(3, FPS, carry=False,
+                         depth_search=bool(options.get("depth_search", True)))
     out = []
     for i, ti in enumerate(t):
         cam = pin.SE3(np.eye(3), np.array([0.2 * max(ti - 8.0, 0.0), 0.0, 0.0]))
         xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(3, 2))
         est.push(ti, xy, cam)
         ref.push(ti, xy, cam)
-        e, r = est.estimate(cam, 0.5), ref.estimate(cam, 0.5)
+        e, r = est.estimate(cam, depth), ref.estimate(cam, depth)
         if ti <= 8.0 or e.status is not TraceStatus.OK:
             continue
         assert e.fit is not None and r.fit is not None
@@ -441,6 +443,34 @@ def test_a_camera_moving_fast_folds_the_new_frames_into_the_carried_fit() -> Non
     # the window is no longer in the buffer: refit (a buffer of one window, no room for more)
     ticks, _ = _fast_sideways(max_window_s=236 / FPS)
     assert len(ticks) == 29 and all(refitted and not f for refitted, f, *_ in ticks)
+
+
+def test_a_fold_that_misses_the_newest_frame_less_than_the_last_refit_did_is_kept() -> None:
+    """With Ẑ 20 % too far (0.6 m for markers at 0.45-0.55 m, the depth search off) the refits
+    of the compensated window miss their own newest frame by 4-22 px as the camera slides by,
+    more than ``carry_innovation`` (3 px), and the folds by less, but by more than 3 px too:
+    with the fixed bound nearly every frame refits. A fold that misses the newest frame by no
+    more than the last refit missed its own (up to ``carry_innovation_max``, 9 px) is kept: a
+    third of the refits, and the fits follow the true orbits better. With the true Ẑ the folds
+    miss by under 3 px: nothing changes."""
+    fixed, _ = _fast_sideways(0.6, depth_search=False, carry_innovation_max=None)
+    kept, _ = _fast_sideways(0.6, depth_search=False)
+    assert len(fixed) == len(kept) == 29
+    assert sum(r for r, *_ in fixed) >= 25
+    assert sum(r for r, *_ in kept) <= 10
+    assert all(f for r, f, *_ in kept if not r)
+    miss_fixed, miss_kept = (np.median([m for _, _, m, *_ in ticks]) for ticks in (fixed, kept))
+    assert miss_kept < 0.7 * miss_fixed, (miss_kept, miss_fixed)
+    # with the true Ẑ every fold is within carry_innovation: the same fits either way
+    a, _ = _fast_sideways(carry_innovation_max=None)
+    b, _ = _fast_sideways()
+    assert a == b
+
+
+@pytest.mark.parametrize("bad", [math.inf, math.nan])
+def test_a_bad_carry_innovation_max_is_rejected(bad: float) -> None:
+    with pytest.raises(ValueError, match="carry_innovation_max must be finite or None"):
+        TraceEstimator(3, FPS, carry_innovation_max=bad)
 
 
 def test_frames_that_see_nothing_are_refitted_not_carried() -> None:
