@@ -363,7 +363,7 @@ class TraceEstimator:
             before the depth search has found the scale) the refits of the compensated window
             miss the frame they end on by several pixels, the folds, which triangulate the rays
             and compensate nothing, less: on the bench's UR5 approaches (16 and 64 markers) the
-            folds missed the newest frame by 3.5-7.5 px where the refits that replaced them
+            folds missed the newest frame by 3.5-10.6 px where the refits that replaced them
             missed it by 3.5-14 px, and 24 of 100 ticks refitted; with the bound 5 and 7 do.
             The cap keeps a refit that is merely bad (markers at the edge of visibility, 50-90
             px off) from letting folds as bad through (uncapped, folds 11-45 px off were kept
