@@ -285,7 +285,7 @@ class _Carried(NamedTuple):
     pose: pin.SE3
     depth: float
     pushes: int  # frames pushed when it was made: its window is then the newest n_frames
-    miss: float  # its own RMS miss of the newest frame when it was made [normalised] (0: none)
+    bound: float  # the RMS miss of the newest frame its carries may have [normalised]
 
 
 class _RaySums(NamedTuple):
@@ -506,11 +506,11 @@ class TraceEstimator:
             and model == "projective"
         self.carry_radius = float(carry_radius)
         self.carry_innovation = None if carry_innovation is None else float(carry_innovation)
-        self.carry_innovation_max = None if carry_innovation_max is None \
-            or self.carry_innovation is None else float(carry_innovation_max)
-        if self.carry_innovation_max is not None and not self.carry_innovation_max < math.inf:
+        if carry_innovation_max is not None and not float(carry_innovation_max) < math.inf:
             raise ValueError(f"carry_innovation_max must be finite or None, got "
                              f"{carry_innovation_max!r}")
+        self.carry_innovation_max = None if carry_innovation_max is None \
+            or self.carry_innovation is None else float(carry_innovation_max)
         if not (self.carry_radius >= 0 and (self.carry_innovation is None
                                             or self.carry_innovation > 0)):
             raise ValueError(f"carry_radius must be >= 0 and carry_innovation > 0 or None, got "
@@ -853,9 +853,11 @@ class TraceEstimator:
         self._fit_prev = fit, camera_pose.copy(), valid
         if self.carry:
             kept = TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False)
-            miss = self._miss(kept)[1] if self.carry_innovation_max is not None else 0.0
+            bound = self.carry_innovation or 0.0  # (None: no check, the bound unused)
+            if self.carry_innovation_max is not None:  # this refit's own miss, capped
+                bound = max(bound, min(self._miss(kept)[1], self.carry_innovation_max))
             self._carried = _Carried(world_orbits(fit, camera_pose, depth, self._ref_phase),
-                                     kept, camera_pose.copy(), depth, self._pushes, miss)
+                                     kept, camera_pose.copy(), depth, self._pushes, bound)
             self._sums = None
             if self._folding:
                 # (the camera moves: the next frame will be folded in. Summing the window now,
@@ -917,10 +919,7 @@ class TraceEstimator:
         if n == 0:
             return False  # nothing trusted to judge the carried fit by
         assert self._carried is not None
-        bound = self.carry_innovation
-        if self.carry_innovation_max is not None:
-            bound = max(bound, min(self._carried.miss, self.carry_innovation_max))
-        return miss <= bound
+        return miss <= self._carried.bound
 
     def _miss(self, est: TraceEstimate) -> tuple[int, float]:
         """How the estimate's fit predicts the newest frame: -1 if a marker seen is not fitted,
