@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -39,7 +40,7 @@ def as_points(
         raise ValueError(f"{name} must have shape {expected}, got {arr.shape}")
     if rows is not None and arr.shape[0] != rows:
         raise ValueError(f"{name} must have shape ({rows}, {dim}), got {arr.shape}")
-    if not allow_nan and not np.isfinite(arr).all():
+    if not allow_nan and not all_finite(arr):
         raise ValueError(f"{name} must be finite (no NaN or inf)")
     return arr
 
@@ -49,7 +50,7 @@ def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) ->
     arr = _as_float(value, name, f"({size},)")
     if arr.shape != (size,):
         raise ValueError(f"{name} must have shape ({size},), got {arr.shape}")
-    if finite and not np.isfinite(arr).all():
+    if finite and not all_finite(arr):
         raise ValueError(f"{name} must be finite (no NaN or inf)")
     return arr
 
@@ -78,3 +79,13 @@ def check_shape(arr: NDArray[np.float64], shape: tuple[int | None, ...], name: s
             return
     want_s = ", ".join("·" if s is None else str(s) for s in shape)
     raise ValueError(f"{name} must have shape ({want_s}), got {got}")
+
+
+@numba.njit(cache=True)
+def all_finite(arr: NDArray[np.float64]) -> bool:
+    """``np.isfinite(arr).all()`` for a float array of any shape, compiled: numpy's ufunc and
+    reduction cost 2 µs on a 7-vector, several times a tick."""
+    for v in arr.flat:  # noqa: SIM110 - numba compiles no generator into all()
+        if not np.isfinite(v):
+            return False
+    return True

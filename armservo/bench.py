@@ -269,8 +269,8 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
         (traces_mod, "ray_sums", "fold"),
         (traces_mod, "add_ray_sums", "fold"),
         (traces_mod, "orbits_from_rays", "fold"),
-        (phase_mod, "phase_task", "error_law"),
-        (servo_mod, "task_cost", "qp_cost"),
+        (phase_mod, "_phase_task", "error_law"),
+        (servo_mod, "interaction_cost", "qp_cost"),
         (QPSolver, "solve", "qp_solve"),
     ]
     saved = []

@@ -34,6 +34,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armservo._frozen import frozen
 from armservo._validate import check_shape
 
 __all__ = [
@@ -580,7 +581,7 @@ def _frozen(a: NDArray[np.generic]) -> NDArray[np.generic]:
     return a
 
 
-@dataclass(frozen=True)
+@frozen
 class TrajectoryFit:
     """Per-marker trajectory models at one spin rate (:func:`fit_trajectories`, :func:`static_fit`).
 

@@ -20,16 +20,17 @@ deceleration the acceleration limit allows: acceleration limits are never exceed
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armservo._frozen import frozen
+
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+@frozen
 class VelocityBounds:
     """Per-joint bounds for the next command [rad/s]; ``lb <= ub`` elementwise."""
 
@@ -106,6 +107,18 @@ class JointLimits:
         lb, ub = np.empty(n), np.empty(n)
         _bounds(q, qd, self._lo, self._hi, self.v_max, self.a_max, self.gain, float(dt), lb, ub)
         return VelocityBounds(lb, ub)
+
+
+@numba.njit(cache=True)
+def within_bounds(x: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
+    """``(x >= lb).all() and (x <= ub).all()`` for float (n,) arrays (False for NaN or another
+    shape), compiled: numpy's two comparisons and reductions cost 3 µs a tick."""
+    if x.shape != lb.shape or x.shape != ub.shape:
+        return False
+    for j in range(x.shape[0]):  # noqa: SIM110 - numba compiles no generator into all()
+        if not (lb[j] <= x[j] <= ub[j]):  # (NaN fails)
+            return False
+    return True
 
 
 @numba.njit(cache=True)

@@ -70,13 +70,14 @@ def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
     M = np.asarray(M, dtype=float)
     check_shape(M, (None, 3, 3), "M")
     H = np.empty((M.shape[0], 3, 3))
-    _in_camera(M, np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation), H)
+    in_camera(M, np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation), H)
     return H
 
 
 @numba.njit(cache=True)
-def _in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray) -> None:
-    """The loops of :func:`orbits_in_camera`, compiled."""
+def in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray) -> None:
+    """The loops of :func:`orbits_in_camera` (camera rotation R (3, 3), position p (3,) [m]),
+    into ``H`` (k, 3, 3), compiled; shapes unchecked (the caller's)."""
     for m in range(M.shape[0]):
         ss = 0.0
         for i in range(3):

@@ -12,7 +12,6 @@ becomes the command.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
 from typing import Any
 
 import numba
@@ -23,9 +22,10 @@ import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
+from armservo._frozen import frozen
 from armservo._linalg import spd_solve
-from armservo._validate import check_shape
-from armservo.limits import VelocityBounds
+from armservo._validate import all_finite, check_shape
+from armservo.limits import VelocityBounds, within_bounds
 
 FloatArray = NDArray[np.float64]
 
@@ -39,7 +39,7 @@ class QPStatus(str, enum.Enum):
     FAILED = "failed"
 
 
-@dataclass(frozen=True)
+@frozen
 class QPResult:
     """One solve: the command and what happened.
 
@@ -97,6 +97,68 @@ def task_cost(
     check_shape(qp, (n,), "qdot_posture")
     _cost(J, e, float(gain), float(damping), float(posture_weight), qp, N, H, g)
     return H, g
+
+
+def interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, damping: float,
+                     posture_weight: float, posture_gain: float, q_home: FloatArray,
+                     q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``H, g`` of :func:`task_cost` for the task Jacobian ``J = L J_c`` and the posture
+    velocity ``k_p (q_home - q)`` steering J's null space (:func:`nullspace`): the servo's QP
+    cost, in one compiled call (five calls before, 15 µs a tick).
+
+    Args:
+        L: (m, 6) interaction matrix [1/m, 1/rad].
+        Jc: (6, n) camera Jacobian [m/rad, rad/rad].
+        e: (m,) task error [-].
+        gain, damping, posture_weight: λ [1/s], μ and ε [-] of :func:`task_cost`.
+        posture_gain: k_p [1/s].
+        q_home, q: (n,) home and current joint positions [rad].
+    """
+    check_shape(L, (None, 6), "L")
+    m, n = L.shape[0], Jc.shape[1]
+    check_shape(Jc, (6, n), "Jc")
+    check_shape(e, (m,), "e")
+    check_shape(q_home, (n,), "q_home")
+    check_shape(q, (n,), "q")
+    H, g = np.empty((n, n)), np.empty(n)
+    _interaction_cost(L, Jc, e, float(gain), float(damping), float(posture_weight),
+                      float(posture_gain), q_home, q, H, g)
+    return H, g
+
+
+@numba.njit(cache=True)
+def _interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, damping: float,
+                      posture_weight: float, posture_gain: float, q_home: FloatArray,
+                      q: FloatArray, H: FloatArray, g: FloatArray) -> None:
+    J = L @ Jc
+    _cost(J, e, gain, damping, posture_weight, posture_gain * (q_home - q), _nullspace(J), H, g)
+
+
+def nullspace(J: ArrayLike) -> FloatArray:
+    """Orthonormal basis (r, n) of the null space of J (m, n) [rows], as the posture term of
+    :func:`interaction_cost` uses it (see :func:`_nullspace`)."""
+    J = np.asarray(J, dtype=float)
+    check_shape(J, (None, None), "J")
+    return _nullspace(J)
+
+
+@numba.njit(cache=True)
+def _nullspace(J: FloatArray) -> FloatArray:
+    """Orthonormal basis (r, n) of the null space of J (m, n), compiled.
+
+    The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
+    ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max,
+    well above the eigenvalues' round-off (~1e-16 σ²_max)."""
+    n = J.shape[1]
+    if n == 0:
+        return np.empty((0, 0))
+    lam, V = np.linalg.eigh(J.T @ J)
+    tol = 1e-12 * max(lam[-1], 1e-24)
+    null = 0
+    for i in range(n):
+        if lam[i] <= tol:
+            null += 1
+    return np.ascontiguousarray(V[:, :null].T)
 
 
 @numba.njit(cache=True)
@@ -185,8 +247,8 @@ class QPSolver:
         """The box QP's solution (None if the backend found none) and a status text."""
         if self.interior:
             x = spd_solve(H, -g) if unconstrained is None else unconstrained
-            # (NaN fails both comparisons: such an x goes to the backend)
-            if x is not None and (x >= lb).all() and (x <= ub).all():
+            # (NaN fails the comparisons: such an x goes to the backend)
+            if x is not None and within_bounds(x, lb, ub):
                 return x, INTERIOR
         if self.solver == "osqp":
             return self._solve_osqp(H, g, lb, ub)
@@ -228,7 +290,7 @@ class QPSolver:
         g = np.asarray(g, dtype=float)
         lb, ub = bounds.lb, bounds.ub
         # (the fallback, bounds.rest_command(), is only built when a solve fails)
-        if not (np.isfinite(H).all() and np.isfinite(g).all()):
+        if not (all_finite(H) and all_finite(g)):
             return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")
         try:
             x, detail = self._solve_box(H, g, lb, ub, unconstrained)
@@ -237,7 +299,7 @@ class QPSolver:
             return QPResult(bounds.rest_command(), QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
         if detail is INTERIOR and x is not None:
             return QPResult(x, QPStatus.SOLVED, detail)  # within the bounds already
-        if x is None or x.shape != lb.shape or not np.isfinite(x).all():
+        if x is None or x.shape != lb.shape or not all_finite(x):
             # An iterative backend may stall on an ill-conditioned H: solve the same box QP
             # exactly as a bounded least-squares problem before giving up.
             return self._exact_fallback(H, g, bounds, detail)

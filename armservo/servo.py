@@ -18,22 +18,23 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from armservo._linalg import spd_solve
-from armservo._validate import as_points, as_vector, positive
+from armservo._frozen import frozen
+from armservo._linalg import numpy_sum, spd_solve
+from armservo._validate import all_finite, as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.gain import AdaptiveGain
 from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, keeps_traces, make_law
 from armservo.laws.trajectory import TrajectoryLaw
 from armservo.limits import JointLimits, VelocityBounds
-from armservo.qp import QPSolver, QPStatus, task_cost
+from armservo.qp import QPSolver, QPStatus, interaction_cost
 
 FloatArray = NDArray[np.float64]
 
@@ -60,7 +61,7 @@ class ServoStatus(str, enum.Enum):
     BAD_JOINTS = "bad_joints"
 
 
-@dataclass(frozen=True)
+@frozen
 class ServoOutput:
     """Result of one :meth:`VisualServo.step`.
 
@@ -232,14 +233,14 @@ class VisualServo:
         self.max_camera_rate = None if max_camera_rate is None \
             else positive(max_camera_rate, "max_camera_rate")
         self._capped = self.max_camera_speed is not None or self.max_camera_rate is not None
-        # pixel <-> normalised conversion of Camera.to_normalized / to_pixels, without
-        # re-validating arrays this class has already checked; (k, 2) like the points they
-        # meet (broadcasting a row costs more than the operation at this size)
-        k2 = (self.k, 1)
-        self._cxy = np.tile([camera.cx, camera.cy], k2)
-        self._fxy = np.tile([camera.fx, camera.fy], k2)
-        size = np.tile([float(camera.width), float(camera.height)], k2)
-        self._centre, self._reach = 0.5 * size, 2.0 * size
+        self._caps = tuple(math.inf if c is None else c
+                           for c in (self.max_camera_speed, self.max_camera_rate))
+        # What the compiled pixel kernels take (Camera.to_normalized / to_pixels without
+        # re-validating arrays this class has already checked): the image's middle and how far
+        # from it a pixel is absurd (twice the image size) [px], then the intrinsics.
+        w, h = float(camera.width), float(camera.height)
+        self._camera_box = (0.5 * w, 0.5 * h, 2.0 * w, 2.0 * h, float(camera.fx),
+                            float(camera.fy), float(camera.cx), float(camera.cy))
         self.reset()
 
     def reset(self) -> None:
@@ -260,16 +261,11 @@ class VisualServo:
         return self._qdot_prev.copy()
 
     def _clean_pixels(self, pixels: ArrayLike) -> tuple[FloatArray, int]:
-        """(k, 2) pixels [px] with unusable rows set to NaN, and the number of usable rows."""
-        p = as_points(pixels, 2, "pixels", rows=self.k).copy()
-        # Non-finite or absurd coordinates are treated as unseen markers, never as data.
-        # (|p - centre| <= 2·size is False for NaN and inf too, and warns for neither.)
-        ok = np.abs(p - self._centre) <= self._reach
-        good = ok[:, 0] & ok[:, 1]
-        n = int(np.count_nonzero(good))
-        if n < self.k:
-            p[~good] = np.nan
-        return p, n
+        """The (k, 2) pixels normalised (``Camera.to_normalized``), unusable rows NaN, and the
+        number of usable rows."""
+        p = as_points(pixels, 2, "pixels", rows=self.k)
+        xy = np.empty((self.k, 2))
+        return xy, _clean(p, *self._camera_box, xy)
 
     def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, n_visible: int
               ) -> ServoOutput:
@@ -292,12 +288,10 @@ class VisualServo:
         if law is None:
             return ServoOutput(t, qdot, status, LawStatus.NOT_RUN, np.zeros(0), math.nan,
                                n_visible, twist, np.full((self.k, 2), np.nan), detail)
-        r = law.residual * self._fxy
-        sq = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
-        sq = sq[np.isfinite(sq)]  # markers with a known residual
-        img_err = math.sqrt(float(sq.sum()) / sq.size) if sq.size else math.nan  # RMS
+        features_px = np.empty((self.k, 2))
+        img_err = _image_outputs(law.residual, law.features, *self._camera_box[4:], features_px)
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
-                           law.features * self._fxy + self._cxy, detail, law.info, speed_scale)
+                           features_px, detail, law.info, speed_scale)
 
     def step(self, t: float, q: ArrayLike, pixels: ArrayLike) -> ServoOutput:
         """One camera frame.
@@ -315,12 +309,12 @@ class VisualServo:
                 joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
         """
         q_arr = as_vector(q, self.arm.nq, "q", finite=False).copy()
-        px, n_visible = self._clean_pixels(pixels)
+        xy, n_visible = self._clean_pixels(pixels)
         try:
             t = float(t)
         except (TypeError, ValueError):
             raise TypeError(f"t must be a number, got {t!r}") from None
-        if not np.isfinite(q_arr).all():
+        if not all_finite(q_arr):
             return self._hold(t, self._q_prev, ServoStatus.BAD_JOINTS, n_visible)
         if not math.isfinite(t) or t <= self._t_prev:
             return self._hold(t, q_arr, ServoStatus.BAD_TIMESTAMP, n_visible)
@@ -328,7 +322,7 @@ class VisualServo:
         self._q_prev = q_arr.copy()
 
         pose, Jc = self.arm.camera_kinematics(q_arr)
-        inp = LawInput(t, (px - self._cxy) / self._fxy, self.desired, self.depth, pose, q_arr)
+        inp = LawInput(t, xy, self.desired, self.depth, pose, q_arr)
         bounds = self.limits.bounds(q_arr, self._qdot_prev, self.dt)
         if self.mode == "stop_and_go":
             law = self._stop_and_go_task(inp)
@@ -340,14 +334,13 @@ class VisualServo:
         if not law.active:
             return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.HOLD, law,
                                 n_visible, Jc=Jc)
-        J = law.L @ Jc
         gain = self.gain(law.error) if isinstance(self.gain, AdaptiveGain) else self.gain
-        H, g = task_cost(J, law.error, gain, self.damping, self.posture_weight,
-                         self.posture_gain * (self.arm.q_home - q_arr), self._nullspace(J))
+        H, g = interaction_cost(law.L, Jc, law.error, gain, self.damping, self.posture_weight,
+                                self.posture_gain, self.arm.q_home, q_arr)
         # The speed the task asks for is that of the unconstrained minimiser (the QP's answer
         # when no bound is active): an acceleration-bounded answer would hide it.
         free = spd_solve(H, -g) if self._capped else None
-        scale = 1.0 if free is None else self._speed_scale(Jc @ free)
+        scale = 1.0 if free is None else _speed_scale(Jc, free, *self._caps)
         if free is not None and scale < 1.0:
             # Slow the task (and the posture pull with it) rather than clip the command: the
             # same image-space direction, at a speed the compensation can follow, solved
@@ -364,13 +357,7 @@ class VisualServo:
     def _speed_scale(self, twist: FloatArray) -> float:
         """The factor in (0, 1] that brings the camera twist (6,) [m/s, rad/s] within
         ``max_camera_speed`` and ``max_camera_rate`` (1: within them already)."""
-        scale = 1.0
-        for cap, part in ((self.max_camera_speed, twist[:3]), (self.max_camera_rate, twist[3:])):
-            if cap is not None:
-                norm = math.sqrt(float(part @ part))
-                if norm > cap:
-                    scale = min(scale, cap / norm)
-        return scale
+        return _twist_scale(np.asarray(twist, dtype=float), *self._caps)
 
     def _stop_and_go_task(self, inp: LawInput) -> LawOutput | None:
         """The paper's Algorithm 1: the task to move on, or None while observing at rest."""
@@ -403,29 +390,65 @@ class VisualServo:
             self._move_for = max(1, round(1.0 / (gain * self.dt)))
         return task
 
-    def _nullspace(self, J: FloatArray) -> FloatArray:
-        """Orthonormal basis (r, n) of the null space of the task Jacobian."""
-        return _nullspace(np.asarray(J, dtype=float))
-
     def bounds(self, q: ArrayLike) -> VelocityBounds:
         """The velocity bounds the next step would use at posture q (for inspection)."""
         return self.limits.bounds(self.arm.check_q(q), self._qdot_prev, self.dt)
 
 
 @numba.njit(cache=True)
-def _nullspace(J: FloatArray) -> FloatArray:
-    """Orthonormal basis (r, n) of the null space of J (m, n), compiled.
+def _clean(p: FloatArray, mx: float, my: float, reach_x: float, reach_y: float, fx: float,
+           fy: float, cx: float, cy: float, xy: FloatArray) -> int:
+    """The pixels ``p`` (k, 2) normalised into ``xy`` (``(p - c) / f``), with NaN rows for
+    those that are non-finite or absurd (over ``reach`` from the image's middle ``m``): unseen
+    markers, never data. Returns the rows kept. Compiled."""
+    n = 0
+    for m in range(p.shape[0]):
+        # (|p - middle| <= reach is False for NaN and inf too)
+        if abs(p[m, 0] - mx) <= reach_x and abs(p[m, 1] - my) <= reach_y:
+            n += 1
+            xy[m, 0] = (p[m, 0] - cx) / fx
+            xy[m, 1] = (p[m, 1] - cy) / fy
+        else:
+            xy[m, 0] = xy[m, 1] = np.nan
+    return n
 
-    The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
-    ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max,
-    well above the eigenvalues' round-off (~1e-16 σ²_max)."""
-    n = J.shape[1]
-    if n == 0:
-        return np.empty((0, 0))
-    lam, V = np.linalg.eigh(J.T @ J)
-    tol = 1e-12 * max(lam[-1], 1e-24)
-    null = 0
-    for i in range(n):
-        if lam[i] <= tol:
-            null += 1
-    return np.ascontiguousarray(V[:, :null].T)
+
+@numba.njit(cache=True)
+def _speed_scale(Jc: FloatArray, qdot: FloatArray, speed_cap: float, rate_cap: float) -> float:
+    """:func:`_twist_scale` of the camera twist ``Jc q̇``; compiled."""
+    return _twist_scale(Jc @ qdot, speed_cap, rate_cap)
+
+
+@numba.njit(cache=True)
+def _twist_scale(twist: FloatArray, speed_cap: float, rate_cap: float) -> float:
+    """The factor in (0, 1] that brings the camera twist (6,) [m/s, rad/s] within the speed
+    and rate caps [m/s, rad/s] (inf: none; 1: within them already); compiled."""
+    scale = 1.0
+    for cap, part in ((speed_cap, twist[:3]), (rate_cap, twist[3:])):
+        norm = math.sqrt(np.dot(part, part))
+        if norm > cap:
+            scale = min(scale, cap / norm)
+    return scale
+
+
+@numba.njit(cache=True)
+def _image_outputs(residual: FloatArray, features: FloatArray, fx: float, fy: float, cx: float,
+                   cy: float, features_px: FloatArray) -> float:
+    """The RMS image error [px] of the markers with a finite residual (k, 2) [normalised] (NaN
+    if none), and the law's ``features`` (k, 2) in pixels into ``features_px``; compiled
+    (seven numpy calls before, whose sum it reproduces bit for bit). ValueError for arrays
+    that are not (k, 2) like ``features_px`` (a law's, unchecked before)."""
+    if features.shape != features_px.shape or residual.shape != features_px.shape:
+        raise ValueError("a law's features and residual must have shape (k, 2)")
+    for m in range(features.shape[0]):
+        features_px[m, 0] = features[m, 0] * fx + cx
+        features_px[m, 1] = features[m, 1] * fy + cy
+    sq = np.empty(residual.shape[0])
+    n = 0
+    for m in range(residual.shape[0]):
+        rx, ry = residual[m, 0] * fx, residual[m, 1] * fy
+        v = rx * rx + ry * ry
+        if np.isfinite(v):  # a marker with a known residual
+            sq[n] = v
+            n += 1
+    return math.sqrt(numpy_sum(sq, n) / n) if n else math.nan

@@ -15,7 +15,7 @@ from __future__ import annotations
 import enum
 import math
 import warnings
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Literal, NamedTuple
 
 import numba
@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from armservo._frozen import frozen
 from armservo.fits import (
     FitStatus,
     OmegaEstimate,
@@ -35,8 +36,8 @@ from armservo.fits import (
 )
 from armservo.orbits import (
     add_ray_sums,
+    in_camera,
     orbits_from_rays,
-    orbits_in_camera,
     ray_sums,
     reference_depths,
     world_orbits,
@@ -115,6 +116,7 @@ class TraceBuffer:
         self._p = np.zeros((c2, 3))
         self._n = 0
         self._head = 0  # next slot to write, in [0, capacity)
+        self._newest_seen = False  # whether the newest frame saw a marker
 
     def __len__(self) -> int:
         return self._n
@@ -130,8 +132,9 @@ class TraceBuffer:
         xy = np.asarray(xy, dtype=float)
         if xy.shape != (self.k, 2):
             raise ValueError(f"xy must have shape ({self.k}, 2), got {xy.shape}")
-        _store(self._t, self._xy, self._ray, self._p, i, self.capacity, float(t), xy,
-               np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation))
+        self._newest_seen = _store(self._t, self._xy, self._ray, self._p, i, self.capacity,
+                                   float(t), xy, np.asarray(camera_pose.rotation),
+                                   np.asarray(camera_pose.translation))
         self._head = (i + 1) % self.capacity
         self._n = min(self._n + 1, self.capacity)
 
@@ -173,7 +176,7 @@ class TraceBuffer:
 
     def newest_seen(self) -> bool:
         """True if some marker was seen in the newest frame (False when empty)."""
-        return self._n > 0 and bool(np.isfinite(self.newest()[1]).all(axis=1).any())
+        return self._n > 0 and self._newest_seen
 
     def compensated(self, camera_pose: pin.SE3, depth: float | FloatArray,
                     last: int | None = None, markers: NDArray[np.intp] | None = None
@@ -201,9 +204,15 @@ class TraceBuffer:
 
 @numba.njit(cache=True)
 def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray, i: int,
-           capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray) -> None:
+           capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray) -> bool:
     """One frame into slots i and i + capacity of the buffer's arrays, with its world-frame
-    rays ``R [x, y, 1]ᵀ = x R[:, 0] + y R[:, 1] + R[:, 2]`` (NaN rows stay NaN); compiled."""
+    rays ``R [x, y, 1]ᵀ = x R[:, 0] + y R[:, 1] + R[:, 2]`` (NaN rows stay NaN); compiled.
+    Returns whether a marker was seen (a row of finite points)."""
+    seen = False
+    for m in range(xy.shape[0]):
+        if np.isfinite(xy[m, 0]) and np.isfinite(xy[m, 1]):
+            seen = True
+            break
     for j in (i, i + capacity):
         times[j] = t
         for a in range(3):
@@ -213,6 +222,7 @@ def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: Floa
             xys[m, j, 0], xys[m, j, 1] = x, y
             for a in range(3):
                 rays[m, j, a] = x * R[a, 0] + y * R[a, 1] + R[a, 2]
+    return seen
 
 
 @numba.njit(cache=True)
@@ -235,6 +245,28 @@ def _misses(params: FloatArray, projective: bool, c: float, s: float, xy: FloatA
     return n, sq
 
 
+@numba.njit(cache=True)
+def _pose_gap(R0: FloatArray, p0: FloatArray, R: FloatArray, p: FloatArray, depth: float
+              ) -> float:
+    """How far [m] camera (R, p) is from camera (R0, p0) for points at ``depth`` [m]: the
+    distance between them plus ``depth`` times the angle between them (from the trace of
+    R0ᵀ R: cheaper than log3, precise enough here); compiled."""
+    dp = p - p0
+    c = 0.5 * (np.dot(R0.ravel(), R.ravel()) - 1.0)
+    return math.sqrt(np.dot(dp, dp)) + depth * math.acos(min(max(c, -1.0), 1.0))
+
+
+@numba.njit(cache=True)
+def _view(M: FloatArray, R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
+          xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_], H: FloatArray
+          ) -> tuple[int, float]:
+    """World orbits ``M`` (k, 3, 3) seen from the camera (R, p) into ``H``
+    (:func:`~armservo.orbits.orbits_in_camera`), and how they explain the frame ``xy`` at
+    phase φ, as :func:`_misses`; compiled in one call."""
+    in_camera(M, R, p, H)
+    return _misses(H, projective, c, s, xy, fitted, trusted)
+
+
 class TraceStatus(str, enum.Enum):
     """Whether the traces can be trusted this frame."""
 
@@ -249,7 +281,7 @@ class TraceStatus(str, enum.Enum):
     TOO_FEW = "too_few"
 
 
-@dataclass(frozen=True)
+@frozen
 class TraceEstimate:
     """The traces' state for one frame.
 
@@ -282,7 +314,8 @@ class _Carried(NamedTuple):
 
     orbits: FloatArray
     estimate: TraceEstimate
-    pose: pin.SE3
+    rotation: FloatArray  # the camera pose it was made in: world <- camera rotation (3, 3)
+    position: FloatArray  # and position (3,) [m]
     depth: float
     pushes: int  # frames pushed when it was made: its window is then the newest n_frames
     bound: float  # the RMS miss of the newest frame its carries may have [normalised]
@@ -326,7 +359,7 @@ class TraceEstimator:
         carry: between ω updates (every ``omega_update_s``), carry the last trusted fit into
             the current camera instead of refitting the window: the fit's orbits in 3D (its
             depth profile at the scale of the compensation, :func:`world_orbits`) seen from
-            the camera where it is now (:func:`orbits_in_camera`). That is the compensation
+            the camera where it is now (:func:`~armservo.orbits.orbits_in_camera`). That is the compensation
             of the fitted model rather than of every sample, with the same depths: a few
             3x3 products instead of a fit. Used with the projective model, compensation and
             ``depth_from_fit`` (the depths it needs), on frames that see a marker; otherwise
@@ -730,11 +763,14 @@ class TraceEstimator:
         seen = self.buffer.seen_counts(last)
         return np.sort(np.argsort(-seen, kind="stable")[:self.omega_markers])
 
+    def _no_markers(self) -> NDArray[np.bool_]:
+        """(k,) False: the ``valid`` of an estimate that trusts no marker."""
+        return np.zeros(self.k, dtype=bool)
+
     def _estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         n = len(self.buffer)
-        none = np.zeros(self.k, dtype=bool)
         if n < self.min_frames:
-            return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, n, 0.0)
+            return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), n, 0.0)
         if self._still:
             still = self._still_check(camera_pose, depth)
             if still is not None:
@@ -752,16 +788,17 @@ class TraceEstimator:
             # them the trust in the traces, as they must when the markers are gone for good)
             if carried is not None and fresh:
                 self._carried = carried
-                if self._near(carried, camera_pose):
-                    est_c = self._carry(camera_pose)
-                    if self._explains(est_c):
+                R, p = np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation)
+                if self._near(carried, R, p):
+                    est_c, n, miss = self._carry(R, p)
+                    if self._explains(n, miss):
                         self._folding = False
                         return est_c
                 if self.fold:
-                    est_f = self._fold(camera_pose)
-                    if est_f is not None and self._explains(est_f):
+                    folded = self._fold(R, p)
+                    if folded is not None and self._explains(folded[1], folded[2]):
                         self._folding = True
-                        return est_f
+                        return folded[0]
                 self._carried = None  # refit below; a trusted refit makes a new one
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
             # keep it and only refit the trajectories. The long window is only needed by the
@@ -801,14 +838,14 @@ class TraceEstimator:
             well_seen = np.sum(np.all(np.isfinite(xy), axis=2), axis=0) >= self.min_markers
             needed = max(self.min_still_s, math.pi / self._omega_hint if self._omega_hint else 0.0)
             if np.count_nonzero(well_seen) < 0.8 * needed * self.fps:
-                return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
+                return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), len(t), span)
             self._still = True
             fit = static_fit(t, xy)
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t), span)
         if est.status is FitStatus.ALIASED:
-            return TraceEstimate(TraceStatus.ALIASED, None, est.omega, none, len(t), span)
+            return TraceEstimate(TraceStatus.ALIASED, None, est.omega, self._no_markers(), len(t), span)
         if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
-            return TraceEstimate(TraceStatus.WAITING, None, 0.0, none, len(t), span)
+            return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), len(t), span)
         omega = est.omega
         if self._omega is None:
             if xy is None:  # no ω yet: the search ran on this window; every marker
@@ -821,7 +858,7 @@ class TraceEstimator:
             # time over which something was seen: frames seeing nothing do not count
             observed = float(t[seen[-1]] - t[seen[0]]) if seen.size > 1 else 0.0
             if observed * slowest < 2 * math.pi * self.min_revolutions:
-                return TraceEstimate(TraceStatus.WAITING, None, omega, none, len(t), span)
+                return TraceEstimate(TraceStatus.WAITING, None, omega, self._no_markers(), len(t), span)
         need = self._frames_for(omega, self.window_revolutions)
         # Shorter than the window at hand, or settled over more of the buffer than it holds (the
         # ω search's window, or the history): take that many frames.
@@ -857,7 +894,9 @@ class TraceEstimator:
             if self.carry_innovation_max is not None:  # this refit's own miss, capped
                 bound = max(bound, min(self._miss(kept)[1], self.carry_innovation_max))
             self._carried = _Carried(world_orbits(fit, camera_pose, depth, self._ref_phase),
-                                     kept, camera_pose.copy(), depth, self._pushes, bound)
+                                     kept, np.array(camera_pose.rotation),
+                                     np.array(camera_pose.translation), depth, self._pushes,
+                                     bound)
             self._sums = None
             if self._folding:
                 # (the camera moves: the next frame will be folded in. Summing the window now,
@@ -894,16 +933,15 @@ class TraceEstimator:
         self.depth_scale = scale
         return t, fit, depth * factor
 
-    def _near(self, carried: _Carried, camera_pose: pin.SE3) -> bool:
-        """True if the camera is within ``carry_radius`` of where the carried fit was made."""
-        dp = np.asarray(camera_pose.translation) - np.asarray(carried.pose.translation)
-        # rotation angle from the trace of Rᵀ R' (cheaper than log3; precise enough here)
-        c = 0.5 * (float(np.vdot(carried.pose.rotation, camera_pose.rotation)) - 1.0)
-        angle = math.acos(min(max(c, -1.0), 1.0))
-        return math.sqrt(float(dp @ dp)) + carried.depth * angle <= self.carry_radius
+    def _near(self, carried: _Carried, R: FloatArray, p: FloatArray) -> bool:
+        """True if the camera (rotation R, position p [m]) is within ``carry_radius`` of where
+        the carried fit was made."""
+        return _pose_gap(carried.rotation, carried.position, R, p, carried.depth) \
+            <= self.carry_radius
 
-    def _explains(self, est: TraceEstimate) -> bool:
-        """True if the carried estimate explains the newest frame: its fit covers every marker
+    def _explains(self, n: int, miss: float) -> bool:
+        """True if a carried estimate explains the newest frame, from its miss of it (``n``,
+        ``miss``: :meth:`_miss`, or what :meth:`_seen_from` returns): its fit covers every marker
         seen now (a marker that came into view may be trusted by a refit), and its prediction
         at the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
         trusted markers seen, or within the carried refit's own miss of its newest frame where
@@ -911,7 +949,6 @@ class TraceEstimator:
         distrusts (:func:`_outliers`) waits for the next ω update's refit: its window, not a
         refit, is what is wrong, and refitting every frame for it cost 26 of 300 goal ticks
         with 64 markers."""
-        n, miss = self._miss(est)
         if n < 0:  # a marker seen and not fitted
             return False
         if self.carry_innovation is None:
@@ -932,15 +969,17 @@ class TraceEstimator:
                         xy, fit.valid, est.valid)
         return n, math.sqrt(sq / n) if n > 0 else 0.0
 
-    def _carry(self, camera_pose: pin.SE3) -> TraceEstimate:
-        """The last trusted fit seen from ``camera_pose`` (see ``carry``)."""
+    def _carry(self, R: FloatArray, p: FloatArray) -> tuple[TraceEstimate, int, float]:
+        """The last trusted fit seen from the camera (rotation R, position p [m]; see
+        ``carry``), and its miss of the newest frame (:meth:`_seen_from`)."""
         assert self._carried is not None
         est = self._carried.estimate
-        return self._seen_from(self._carried.orbits, camera_pose, est.n_frames, est.span_s)
+        return self._seen_from(self._carried.orbits, R, p, est.n_frames, est.span_s)
 
-    def _fold(self, camera_pose: pin.SE3) -> TraceEstimate | None:
-        """The carried fit with the frames since folded in (see ``fold``), seen from
-        ``camera_pose``; None when its window is no longer in the buffer."""
+    def _fold(self, R: FloatArray, p: FloatArray) -> tuple[TraceEstimate, int, float] | None:
+        """The carried fit with the frames since folded in (see ``fold``), seen from the camera
+        (rotation R, position p [m]), and its miss of the newest frame (:meth:`_seen_from`);
+        None when its window is no longer in the buffer."""
         carried = self._carried
         assert carried is not None
         est = carried.estimate
@@ -951,23 +990,30 @@ class TraceEstimator:
         sums = self._update_sums(frames)
         M = orbits_from_rays(sums.A, sums.c, carried.orbits, self.fold_prior)
         span = self.buffer.newest()[0] - (est.fit.t_ref - est.span_s)
-        return self._seen_from(M, camera_pose, frames, span, folded=True)
+        return self._seen_from(M, R, p, frames, span, folded=True)
 
-    def _seen_from(self, orbits: FloatArray, camera_pose: pin.SE3, n_frames: int, span_s: float,
-                   folded: bool = False) -> TraceEstimate:
-        """The carried estimate with its fit replaced by the world ``orbits`` seen from
-        ``camera_pose`` (the carried fit's rate, phase origin, residuals and trust)."""
+    def _seen_from(self, orbits: FloatArray, R: FloatArray, p: FloatArray, n_frames: int,
+                   span_s: float, folded: bool = False) -> tuple[TraceEstimate, int, float]:
+        """The carried estimate with its fit replaced by the world ``orbits`` seen from the
+        camera (rotation R, position p [m]; the carried fit's rate, phase origin, residuals and
+        trust), and how that fit predicts the newest frame, as :meth:`_miss` (one compiled
+        call for both)."""
         assert self._carried is not None
         est = self._carried.estimate
         f = est.fit
         assert f is not None
-        H = orbits_in_camera(orbits, camera_pose)
+        t, xy = self.buffer.newest()
+        phase = f.omega * (t - f.t_ref)
+        H = np.empty(orbits.shape)
+        n, sq = _view(orbits, R, p, f.model == "projective", math.cos(phase), math.sin(phase),
+                      xy, f.valid, est.valid, H)
         H.flags.writeable = False  # like every fit's arrays
         # (the constructors directly: dataclasses.replace costs as much as the carry itself)
         fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
                             f.status, f.valid)
-        return TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
-                             refitted=False, folded=folded)
+        return (TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
+                              refitted=False, folded=folded),
+                n, math.sqrt(sq / n) if n > 0 else 0.0)
 
     def _update_sums(self, frames: int) -> _RaySums:
         """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the

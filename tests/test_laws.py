@@ -9,11 +9,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from armservo.fits import trajectory_points
+from armservo.fits import FitStatus, TrajectoryFit, trajectory_points
 from armservo.interaction import point_interaction
 from armservo.laws import LAWS, ClassicLaw, LawInput, LawStatus, make_law
-from armservo.laws.phase import align_phase, phase_task
+from armservo.laws.phase import PhaseLaw, align_phase, phase_task
 from armservo.orbits import orbits_in_camera
+from armservo.traces import TraceEstimate, TraceStatus
 
 # A rigid body of 4 markers spinning about an oblique axis through c, seen by a camera at the
 # origin (camera frame = world frame at the nominal pose).
@@ -151,3 +152,18 @@ def test_phase_task_checks_the_shapes() -> None:
         phase_task("projective", params, np.zeros((3, 2)), 0.5)
     with pytest.raises(ValueError, match="params"):
         align_phase("harmonic", params, np.zeros((4, 2)))
+
+
+def test_phase_law_checks_the_desired_points_against_its_fit() -> None:
+    """The law's own call skips phase_task's conversions, not its check of the shapes (its
+    compiled loops do not check their indices)."""
+    params = true_params(pin.SE3.Identity())
+    k = params.shape[0]
+    ones = np.ones(k)
+    fit = TrajectoryFit("projective", 1.0, 0.0, params, 0 * ones, 30 * ones.astype(np.int64),
+                        ones, (FitStatus.OK,) * k, ones.astype(bool))
+    est = TraceEstimate(TraceStatus.OK, fit, 1.0, ones.astype(bool), 30, 1.0)
+    inp = LawInput(0.0, np.zeros((k, 2)), np.zeros((k - 1, 2)), 0.4, pin.SE3.Identity(),
+                   np.zeros(7))
+    with pytest.raises(ValueError, match="desired"):
+        PhaseLaw()._task(inp, est, {})

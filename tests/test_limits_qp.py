@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 import armservo.qp
 from armservo import Arm, JointLimits, QPSolver, QPStatus, VelocityBounds
-from armservo.qp import INTERIOR, task_cost
+from armservo.qp import INTERIOR, interaction_cost, nullspace, task_cost
 
 FloatArray = NDArray[np.float64]
 
@@ -747,6 +747,22 @@ def test_task_cost_with_a_null_space_and_weights_is_the_documented_quadratic() -
         assert 0.5 * x @ H @ x + g @ x + const == pytest.approx(cost, rel=1e-12)
 
 
+@pytest.mark.parametrize(("m", "rank"), [(8, 6), (32, 6), (4, 4), (2, 2)])
+def test_interaction_cost_is_the_task_cost_of_the_composed_task(m: int, rank: int) -> None:
+    """The servo's one-call cost: task_cost of J = L Jc, posture k_p (q_home - q) in J's null
+    space, bit for bit."""
+    rng = np.random.default_rng(m + rank)
+    L = rng.normal(size=(m, rank)) @ rng.normal(size=(rank, 6))
+    Jc, e = rng.normal(size=(6, 7)), rng.normal(size=m)
+    q_home, q = rng.normal(size=7), rng.normal(size=7)
+    H, g = interaction_cost(L, Jc, e, 0.8, 1e-3, 0.05, 1.5, q_home, q)
+    J = L @ Jc
+    H0, g0 = task_cost(J, e, 0.8, 1e-3, 0.05, 1.5 * (q_home - q), nullspace(J))
+    np.testing.assert_array_equal(H, H0)
+    np.testing.assert_array_equal(g, g0)
+    assert nullspace(J).shape == (7 - rank, 7)
+
+
 def test_wrong_shapes_raise_naming_the_argument() -> None:
     """Bounds and cost are compiled loops that do not check their indices: shapes are checked
     first."""
@@ -764,3 +780,14 @@ def test_wrong_shapes_raise_naming_the_argument() -> None:
         task_cost(J, e, 1.0, 0.0, 0.1, np.zeros(3), np.ones((1, 2)))
     with pytest.raises(ValueError, match="qdot_posture"):
         task_cost(J, e, 1.0, 0.0, 0.1, np.zeros(2))
+    L, Jc, q = np.ones((4, 6)), np.ones((6, 3)), np.zeros(3)
+    for args, name in [((np.ones((4, 5)), Jc, e, q, q), "L must"),
+                       ((L, np.ones((5, 3)), e, q, q), "Jc must"),
+                       ((L, Jc, e[:3], q, q), "e must"),
+                       ((L, Jc, e, np.zeros(2), q), "q_home must"),
+                       ((L, Jc, e, q, np.zeros(4)), "q must")]:
+        L_, Jc_, e_, qh_, q_ = args
+        with pytest.raises(ValueError, match=name):
+            interaction_cost(L_, Jc_, e_, 1.0, 0.0, 0.1, 1.0, qh_, q_)
+    with pytest.raises(ValueError, match="J must"):
+        nullspace(np.ones(3))

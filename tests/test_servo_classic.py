@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 import armservo
 from armservo import Arm, Camera, LawStatus, ServoStatus, VisualServo
+from armservo.qp import nullspace
 from armservo.scenario import Scenario, make_scenario
 from armservo.simulation import SimulationLog, simulate
 
@@ -400,7 +401,7 @@ def test_posture_nullspace_is_an_orthonormal_basis_of_the_task_null_space(
     rng = np.random.default_rng(rows + rank)
     n = scene.arm.nv
     J = rng.normal(size=(rows, rank)) @ rng.normal(size=(rank, n)) * 10.0 ** rng.uniform(-3, 3)
-    N = classic_servo(scene)._nullspace(J)
+    N = nullspace(J)
     assert N.shape == (n - rank, n)
     np.testing.assert_allclose(N @ N.T, np.eye(n - rank), atol=1e-10)
     if rows and rank < n:

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any, ClassVar
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
+
+from armservo._frozen import frozen
 
 FloatArray = NDArray[np.float64]
 
@@ -28,7 +30,7 @@ class LawStatus(str, enum.Enum):
     DEGENERATE = "degenerate"
 
 
-@dataclass(frozen=True)
+@frozen
 class LawInput:
     """What a law may see: the controller's observations only (DESIGN §2).
 
@@ -49,7 +51,7 @@ class LawInput:
     q: FloatArray
 
 
-@dataclass(frozen=True)
+@frozen
 class LawOutput:
     """A law's task for one tick.
 

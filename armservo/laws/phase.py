@@ -57,13 +57,18 @@ def _align(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int,
     desired = np.ascontiguousarray(desired, dtype=float)
     check_shape(desired, (params.shape[0], 2), "desired")
     if start is None:
-        taus = np.arange(grid) * (2 * np.pi / grid)
-        x = trajectory_points(model, params, taus, tangent=False)[0]
-        start = float(taus[int(np.argmin(np.sum((x - desired[:, None, :]) ** 2, axis=(0, 2))))])
+        start = _grid_start(model, params, desired, grid)
     x, d = np.empty_like(desired), np.empty_like(desired)
     tau = _refine(params, model == "projective", desired, float(start), iterations,
                   2 * np.pi / grid, x, d)
     return tau, x, d, desired
+
+
+def _grid_start(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int) -> float:
+    """The best of ``grid`` phases over one period [rad] (τ*'s start without a warm one)."""
+    taus = np.arange(grid) * (2 * np.pi / grid)
+    x = trajectory_points(model, params, taus, tangent=False)[0]
+    return float(taus[int(np.argmin(np.sum((x - desired[:, None, :]) ** 2, axis=(0, 2))))])
 
 
 @numba.njit(cache=True)
@@ -102,14 +107,42 @@ def phase_task(model: AnyModel, params: np.ndarray, desired: np.ndarray,
     Returns:
         ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
     """
-    tau, x_hat, d, desired = _align(model, params, desired, grid, 4 if start is None else 2,
-                                    start)
-    e = (x_hat - desired).ravel()
+    params = as_params(model, params)
+    desired = np.ascontiguousarray(desired, dtype=float)
+    m = params.shape[0]
+    check_shape(desired, (m, 2), "desired")
     z = np.asarray(depth, dtype=float)
-    inv_z = 1.0 / (np.broadcast_to(z, x_hat.shape[:1]) if z.ndim else np.full(x_hat.shape[0], z))
-    L = np.empty((e.size, 6))
-    _aligned_interaction(x_hat, d, inv_z, L)
+    inv_z = 1.0 / np.broadcast_to(z, (m,)) if z.ndim else np.full(m, 1.0 / float(z))
+    return _phase_task(model, params, desired, inv_z, grid, start)
+
+
+def _phase_task(model: AnyModel, params: np.ndarray, desired: np.ndarray, inv_z: np.ndarray,
+                grid: int, start: float | None) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`phase_task` on arrays already checked: float ``params`` (m, ·, 3) of ``model``,
+    ``desired`` (m, 2) and ``1/Ẑ`` (m,) [1/m] (the law's own, every frame)."""
+    iterations = 4 if start is None else 2
+    if start is None:
+        start = _grid_start(model, params, desired, grid)
+    m = params.shape[0]
+    x_hat, e, L = np.empty((m, 2)), np.empty(2 * m), np.empty((2 * m, 6))
+    tau = _task_loops(params, model == "projective", desired, float(start), iterations,
+                      2 * np.pi / grid, inv_z, x_hat, e, L)
     return tau, x_hat, e, L
+
+
+@numba.njit(cache=True)
+def _task_loops(params: np.ndarray, projective: bool, desired: np.ndarray, tau: float,
+                iterations: int, step_max: float, inv_z: np.ndarray, x_hat: np.ndarray,
+                e: np.ndarray, L: np.ndarray) -> float:
+    """The loops of :func:`phase_task` (τ*'s refinement, e, L), compiled in one call; returns
+    τ* and writes ``x̂(τ*)`` (m, 2), e (2m,) and L (2m, 6)."""
+    d = np.empty_like(x_hat)
+    tau = _refine(params, projective, desired, tau, iterations, step_max, x_hat, d)
+    for m in range(x_hat.shape[0]):
+        for i in range(2):
+            e[2 * m + i] = x_hat[m, i] - desired[m, i]
+    _aligned_interaction(x_hat, d, inv_z, L)
+    return tau
 
 
 @numba.njit(cache=True)
@@ -161,19 +194,25 @@ class PhaseLaw(TrajectoryLaw):
         fit = est.fit
         assert fit is not None
         v = est.valid
-        every = bool(v.all())  # the common case: no gathers
+        every = np.count_nonzero(v) == v.shape[0]  # the common case: no gathers
         s_star = inp.desired if every else inp.desired[v]
         params = fit.params if every else fit.params[v]
         start = None if est.refitted else self._tau
-        tau, x_hat, e, L = phase_task(fit.model, params, s_star, inp.depth, self.grid, start=start)
+        # (the fit's arrays and the input's: phase_task's conversions skipped, not its check)
+        if s_star.shape != (params.shape[0], 2):
+            raise ValueError(f"desired must have shape ({params.shape[0]}, 2), got "
+                             f"{s_star.shape}")
+        inv_z = np.full(params.shape[0], 1.0 / float(inp.depth))
+        tau, x_hat, e, L = _phase_task(fit.model, params, s_star, inv_z, self.grid, start)
         self._tau = tau
         if every:
-            features = x_hat
+            features, residual = x_hat, e.reshape(x_hat.shape)  # (e = x̂ - s*, row by row)
         else:
             features = np.full((inp.xy.shape[0], 2), np.nan)
             features[v] = x_hat
+            residual = features - inp.desired
         info.update(tau=tau)
         # The desired view has the markers at depth Ẑ at phase τ*: the depth scale for the
         # next frame's ego-motion compensation.
         self._estimator().set_reference_phase(tau)
-        return LawOutput(LawStatus.OK, e, L, features, features - inp.desired, info)
+        return LawOutput(LawStatus.OK, e, L, features, residual, info)

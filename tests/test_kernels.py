@@ -1,0 +1,128 @@
+"""The compiled per-tick helpers against the numpy expressions they replaced, bit for bit.
+
+Each was written to leave every command unchanged (a hash of the commands of five closed-loop
+scenarios did not move); these tests hold them to that on random inputs, NaN and inf included.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from numpy.typing import NDArray
+
+import armservo.servo as servo_mod
+from armservo._linalg import numpy_sum
+from armservo._validate import all_finite
+from armservo.limits import within_bounds
+from armservo.traces import _pose_gap
+
+FloatArray = NDArray[np.float64]
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+_finite = st.floats(-1e6, 1e6)
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=3, min_side=0, max_side=6),
+                  elements=_floats), st.booleans())
+def test_all_finite_is_numpys(a: FloatArray, fortran: bool) -> None:
+    a = np.asfortranarray(a) if fortran else a
+    assert all_finite(a) == bool(np.isfinite(a).all())
+    if a.ndim > 1:
+        assert all_finite(a.T) == bool(np.isfinite(a).all())  # any layout
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 15, 16, 17, 64, 127, 128])
+def test_numpy_sum_is_numpys_bit_for_bit(n: int) -> None:
+    rng = np.random.default_rng(n)
+    for _ in range(200):
+        a = rng.standard_normal(n + 3) * 10.0 ** rng.integers(-8, 9, n + 3)
+        assert numpy_sum(a, n) == a[:n].sum()
+
+
+def test_numpy_sum_beyond_a_block_is_the_sum() -> None:
+    a = np.random.default_rng(0).random(1000)
+    assert numpy_sum(a, 1000) == pytest.approx(a.sum(), rel=1e-14)
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, 7, elements=_floats), hnp.arrays(np.float64, 7, elements=_finite),
+       hnp.arrays(np.float64, 7, elements=_finite))
+def test_within_bounds_is_numpys(x: FloatArray, a: FloatArray, b: FloatArray) -> None:
+    lb, ub = np.minimum(a, b), np.maximum(a, b)
+    assert within_bounds(x, lb, ub) == bool((x >= lb).all() and (x <= ub).all())
+
+
+def test_within_bounds_of_another_shape_is_false() -> None:
+    assert not within_bounds(np.zeros(3), np.zeros(4), np.ones(4))
+    assert not within_bounds(np.zeros(4), np.zeros(4), np.ones(3))
+
+
+_camera_box = (320.0, 240.0, 1280.0, 960.0, 600.0, 610.0, 321.5, 239.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, (5, 2), elements=st.one_of(_floats, st.floats(-2e3, 2e3))))
+def test_pixel_cleaning_is_the_numpy_formula(p: FloatArray) -> None:
+    """Rows more than twice the image size from its middle, or not finite, become NaN; the
+    others are normalised ``(p - c) / f``."""
+    mx, my, rx, ry, fx, fy, cx, cy = _camera_box
+    xy = np.empty((5, 2))
+    n = servo_mod._clean(p, *_camera_box, xy)
+    ok = np.abs(p - [mx, my]) <= [rx, ry]
+    good = ok[:, 0] & ok[:, 1]
+    want = (p - [cx, cy]) / [fx, fy]
+    want[~good] = np.nan
+    assert n == int(np.count_nonzero(good))
+    np.testing.assert_array_equal(xy, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, (6, 2), elements=st.one_of(_floats, _finite)),
+       hnp.arrays(np.float64, (6, 2), elements=_finite))
+def test_image_outputs_are_the_numpy_formulas(residual: FloatArray, features: FloatArray) -> None:
+    fx, fy, cx, cy = _camera_box[4:]
+    out = np.empty((6, 2))
+    err = servo_mod._image_outputs(residual, features, fx, fy, cx, cy, out)
+    with np.errstate(over="ignore", invalid="ignore"):  # (inf and huge rows: not finite)
+        r = residual * [fx, fy]
+        sq = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+    sq = sq[np.isfinite(sq)]
+    want = math.sqrt(float(sq.sum()) / sq.size) if sq.size else math.nan
+    assert err == want or (math.isnan(err) and math.isnan(want))
+    np.testing.assert_array_equal(out, features * [fx, fy] + [cx, cy])
+
+
+def test_image_outputs_of_a_law_with_wrong_shapes_raise() -> None:
+    out = np.empty((4, 2))
+    with pytest.raises(ValueError, match=r"\(k, 2\)"):
+        servo_mod._image_outputs(np.zeros((3, 2)), np.zeros((4, 2)), *_camera_box[4:], out)
+    with pytest.raises(ValueError, match=r"\(k, 2\)"):
+        servo_mod._image_outputs(np.zeros((4, 2)), np.zeros((5, 2)), *_camera_box[4:], out)
+
+
+def test_speed_scale_is_that_of_the_camera_twist() -> None:
+    rng = np.random.default_rng(3)
+    Jc, qdot = rng.normal(size=(6, 7)), rng.normal(size=7)
+    twist = Jc @ qdot
+    v, w = np.linalg.norm(twist[:3]), np.linalg.norm(twist[3:])
+    assert servo_mod._speed_scale(Jc, qdot, 0.5 * v, math.inf) == pytest.approx(0.5)
+    assert servo_mod._speed_scale(Jc, qdot, math.inf, 0.25 * w) == pytest.approx(0.25)
+    assert servo_mod._speed_scale(Jc, qdot, 2 * v, 2 * w) == 1.0
+    assert servo_mod._speed_scale(Jc, qdot, math.inf, math.inf) == 1.0
+
+
+def test_pose_gap_known_answers() -> None:
+    """Distance plus depth times the rotation angle between two camera poses."""
+    a = pin.SE3.Identity()
+    b = pin.SE3(pin.exp3(np.array([0.0, 0.3, 0.0])), np.array([0.03, 0.0, 0.04]))
+    for p, q in [(a, b), (b, a), (b, b)]:
+        gap = _pose_gap(np.array(p.rotation), np.array(p.translation), np.array(q.rotation),
+                        np.array(q.translation), 0.5)
+        want = 0.0 if p is q else 0.05 + 0.5 * 0.3
+        assert gap == pytest.approx(want, abs=1e-7)
