@@ -132,16 +132,17 @@ def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: Floa
     check_shape(phases, (n,), "phases")
     check_shape(A, (k, 9, 9), "A")
     check_shape(c, (k, 3, 3), "c")
-    _accumulate(A, c, rays, np.ascontiguousarray(positions, dtype=float), np.cos(phases),
-                np.sin(phases))
+    accumulate_ray_sums(A, c, rays, np.ascontiguousarray(positions, dtype=float),
+                        np.cos(phases), np.sin(phases))
 
 
 @numba.njit(cache=True)
-def _accumulate(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
-                cos_ph: FloatArray, sin_ph: FloatArray) -> None:
-    """The loops of :func:`add_ray_sums`, compiled: a frame and a marker at a time (numpy's
-    version spent 40 µs of a 16-marker frame on allocating and broadcasting (9, n, k)
-    temporaries)."""
+def accumulate_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
+                        cos_ph: FloatArray, sin_ph: FloatArray) -> None:
+    """The loops of :func:`add_ray_sums` (``cos φ``, ``sin φ`` of the frames' phases given),
+    compiled: a frame and a marker at a time (numpy's version spent 40 µs of a 16-marker frame
+    on allocating and broadcasting (9, n, k) temporaries). Shapes unchecked: for the traces'
+    own arrays, every frame."""
     k, n = rays.shape[0], rays.shape[1]
     P = np.empty((3, 3))
     Pp = np.empty(3)
@@ -196,14 +197,15 @@ def orbits_from_rays(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weig
     check_shape(A, (k, 9, 9), "A")
     check_shape(c, (k, 3, 3), "c")
     out = np.empty_like(prior)
-    _solve_orbits(A, c, prior, float(prior_weight), out)
+    solve_orbits(A, c, prior, float(prior_weight), out)
     return out
 
 
 @numba.njit(cache=True)
-def _solve_orbits(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float,
-                  out: FloatArray) -> None:
-    """The per-marker 9x9 Cholesky solves of :func:`orbits_from_rays`, compiled."""
+def solve_orbits(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float,
+                 out: FloatArray) -> None:
+    """The per-marker 9x9 Cholesky solves of :func:`orbits_from_rays` into ``out`` (k, 3, 3),
+    compiled. Shapes unchecked: for the traces' own arrays, every frame."""
     L = np.empty((9, 9))
     x = np.empty(9)
     for m in range(A.shape[0]):

@@ -114,12 +114,16 @@ def interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, 
         posture_gain: k_p [1/s].
         q_home, q: (n,) home and current joint positions [rad].
     """
-    check_shape(L, (None, 6), "L")
-    m, n = L.shape[0], Jc.shape[1]
-    check_shape(Jc, (6, n), "Jc")
-    check_shape(e, (m,), "e")
-    check_shape(q_home, (n,), "q_home")
-    check_shape(q, (n,), "q")
+    if not (L.ndim == 2 and Jc.ndim == 2 and L.shape[1] == 6 and Jc.shape[0] == 6
+            and e.shape == L.shape[:1] and q_home.shape == q.shape == Jc.shape[1:]):
+        # (one test on the way, five that name the culprit when it fails: 3 µs a tick)
+        check_shape(L, (None, 6), "L")
+        m, n = L.shape[0], Jc.shape[-1]
+        check_shape(Jc, (6, n), "Jc")
+        check_shape(e, (m,), "e")
+        check_shape(q_home, (n,), "q_home")
+        check_shape(q, (n,), "q")
+    n = Jc.shape[1]
     H, g = np.empty((n, n)), np.empty(n)
     _interaction_cost(L, Jc, e, float(gain), float(damping), float(posture_weight),
                       float(posture_gain), q_home, q, H, g)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import enum
 import math
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Literal, NamedTuple
 
 import numba
@@ -35,11 +35,11 @@ from armservo.fits import (
     still_markers,
 )
 from armservo.orbits import (
-    add_ray_sums,
+    accumulate_ray_sums,
     in_camera,
-    orbits_from_rays,
     ray_sums,
     reference_depths,
+    solve_orbits,
     world_orbits,
 )
 
@@ -321,8 +321,10 @@ class _Carried(NamedTuple):
     bound: float  # the RMS miss of the newest frame its carries may have [normalised]
 
 
-class _RaySums(NamedTuple):
-    """The carried fit's window and the frames since, as :func:`ray_sums`, over ``frames``."""
+@dataclass(slots=True)
+class _RaySums:
+    """The carried fit's window and the frames since, as :func:`ray_sums`, over ``frames``
+    (added to in place as frames come)."""
 
     A: FloatArray
     c: FloatArray
@@ -988,7 +990,8 @@ class TraceEstimator:
         if frames > len(self.buffer):
             return None
         sums = self._update_sums(frames)
-        M = orbits_from_rays(sums.A, sums.c, carried.orbits, self.fold_prior)
+        M = np.empty_like(carried.orbits)  # (orbits_from_rays on the estimator's own arrays)
+        solve_orbits(sums.A, sums.c, carried.orbits, self.fold_prior, M)
         span = self.buffer.newest()[0] - (est.fit.t_ref - est.span_s)
         return self._seen_from(M, R, p, frames, span, folded=True)
 
@@ -1027,6 +1030,7 @@ class TraceEstimator:
         if self._sums is None:
             self._sums = _RaySums(*ray_sums(rays, positions, phases), frames)
         else:  # (the arrays are the estimator's own: added to in place)
-            add_ray_sums(self._sums.A, self._sums.c, rays, positions, phases)
-            self._sums = self._sums._replace(frames=frames)
+            accumulate_ray_sums(self._sums.A, self._sums.c, rays, positions, np.cos(phases),
+                                np.sin(phases))
+            self._sums.frames = frames
         return self._sums
