@@ -112,7 +112,7 @@ class JointLimits:
 @numba.njit(cache=True)
 def within_bounds(x: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
     """``(x >= lb).all() and (x <= ub).all()`` for float (n,) arrays (False for NaN or another
-    shape), compiled: numpy's two comparisons and reductions cost 3 µs a tick."""
+    shape), compiled: numpy's two comparisons and reductions cost several µs a tick."""
     if x.shape != lb.shape or x.shape != ub.shape:
         return False
     for j in range(x.shape[0]):  # noqa: SIM110 - numba compiles no generator into all()

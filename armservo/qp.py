@@ -104,7 +104,7 @@ def interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, 
                      q: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``H, g`` of :func:`task_cost` for the task Jacobian ``J = L J_c`` and the posture
     velocity ``k_p (q_home - q)`` steering J's null space (:func:`nullspace`): the servo's QP
-    cost, in one compiled call (five calls before, 15 µs a tick).
+    cost, in one compiled call (five numpy and compiled calls before).
 
     Args:
         L: (m, 6) interaction matrix [1/m, 1/rad].
