@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import pickle
 from dataclasses import field
 
 import pytest
@@ -37,6 +39,7 @@ def test_it_behaves_as_a_frozen_dataclass() -> None:
         assert dataclasses.replace(p, y=5.0) == cls(1.0, 5.0)
         assert [f.name for f in dataclasses.fields(p)] == ["x", "y", "tags"]
         assert dataclasses.asdict(p) == {"x": 1.0, "y": 2.0, "tags": []}
+        assert pickle.loads(pickle.dumps(p)) == p == copy.deepcopy(p)
         with pytest.raises(TypeError):
             cls()  # type: ignore[call-arg]
         with pytest.raises(TypeError):
