@@ -245,6 +245,11 @@ def _misses(params: FloatArray, projective: bool, c: float, s: float, xy: FloatA
     return n, sq
 
 
+def _rms(n: int, sq: float) -> float:
+    """The RMS of ``n`` squared misses summing to ``sq`` (:func:`_misses`; 0 if none)."""
+    return math.sqrt(sq / n) if n > 0 else 0.0
+
+
 @numba.njit(cache=True)
 def _pose_gap(R0: FloatArray, p0: FloatArray, R: FloatArray, p: FloatArray, depth: float
               ) -> float:
@@ -361,9 +366,9 @@ class TraceEstimator:
         carry: between ω updates (every ``omega_update_s``), carry the last trusted fit into
             the current camera instead of refitting the window: the fit's orbits in 3D (its
             depth profile at the scale of the compensation, :func:`world_orbits`) seen from
-            the camera where it is now (:func:`~armservo.orbits.orbits_in_camera`). That is the compensation
-            of the fitted model rather than of every sample, with the same depths: a few
-            3x3 products instead of a fit. Used with the projective model, compensation and
+            the camera where it is now (:func:`~armservo.orbits.orbits_in_camera`). That is the
+            compensation of the fitted model rather than of every sample, with the same
+            depths: a few 3x3 products instead of a fit. Used with the projective model, compensation and
             ``depth_from_fit`` (the depths it needs), on frames that see a marker; otherwise
             every frame is refitted. The carried fit must also explain the frame
             (``carry_innovation``). On by default; False refits every frame.
@@ -840,12 +845,14 @@ class TraceEstimator:
             well_seen = np.sum(np.all(np.isfinite(xy), axis=2), axis=0) >= self.min_markers
             needed = max(self.min_still_s, math.pi / self._omega_hint if self._omega_hint else 0.0)
             if np.count_nonzero(well_seen) < 0.8 * needed * self.fps:
-                return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), len(t), span)
+                return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), len(t),
+                                     span)
             self._still = True
             fit = static_fit(t, xy)
             return TraceEstimate(TraceStatus.STILL, fit, 0.0, fit.valid.copy(), len(t), span)
         if est.status is FitStatus.ALIASED:
-            return TraceEstimate(TraceStatus.ALIASED, None, est.omega, self._no_markers(), len(t), span)
+            return TraceEstimate(TraceStatus.ALIASED, None, est.omega, self._no_markers(), len(t),
+                                 span)
         if est.status is FitStatus.TOO_FEW_SAMPLES or not math.isfinite(est.omega) or est.omega <= 0:
             return TraceEstimate(TraceStatus.WAITING, None, 0.0, self._no_markers(), len(t), span)
         omega = est.omega
@@ -860,7 +867,8 @@ class TraceEstimator:
             # time over which something was seen: frames seeing nothing do not count
             observed = float(t[seen[-1]] - t[seen[0]]) if seen.size > 1 else 0.0
             if observed * slowest < 2 * math.pi * self.min_revolutions:
-                return TraceEstimate(TraceStatus.WAITING, None, omega, self._no_markers(), len(t), span)
+                return TraceEstimate(TraceStatus.WAITING, None, omega, self._no_markers(), len(t),
+                                     span)
         need = self._frames_for(omega, self.window_revolutions)
         # Shorter than the window at hand, or settled over more of the buffer than it holds (the
         # ω search's window, or the history): take that many frames.
@@ -965,11 +973,15 @@ class TraceEstimator:
         else the number of trusted markers seen; and their RMS miss [normalised] (0 if none)."""
         fit = est.fit
         assert fit is not None
+        xy, c, s = self._newest_at(fit)
+        n, sq = _misses(fit.params, fit.model == "projective", c, s, xy, fit.valid, est.valid)
+        return n, _rms(n, sq)
+
+    def _newest_at(self, fit: TrajectoryFit) -> tuple[FloatArray, float, float]:
+        """The newest frame's points (k, 2) and ``cos φ, sin φ`` of the fit's phase then."""
         t, xy = self.buffer.newest()
         phase = fit.omega * (t - fit.t_ref)
-        n, sq = _misses(fit.params, fit.model == "projective", math.cos(phase), math.sin(phase),
-                        xy, fit.valid, est.valid)
-        return n, math.sqrt(sq / n) if n > 0 else 0.0
+        return xy, math.cos(phase), math.sin(phase)
 
     def _carry(self, R: FloatArray, p: FloatArray) -> tuple[TraceEstimate, int, float]:
         """The last trusted fit seen from the camera (rotation R, position p [m]; see
@@ -1005,18 +1017,16 @@ class TraceEstimator:
         est = self._carried.estimate
         f = est.fit
         assert f is not None
-        t, xy = self.buffer.newest()
-        phase = f.omega * (t - f.t_ref)
+        xy, c, s = self._newest_at(f)
         H = np.empty(orbits.shape)
-        n, sq = _view(orbits, R, p, f.model == "projective", math.cos(phase), math.sin(phase),
-                      xy, f.valid, est.valid, H)
+        n, sq = _view(orbits, R, p, f.model == "projective", c, s, xy, f.valid, est.valid, H)
         H.flags.writeable = False  # like every fit's arrays
         # (the constructors directly: dataclasses.replace costs as much as the carry itself)
         fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
                             f.status, f.valid)
         return (TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
                               refitted=False, folded=folded),
-                n, math.sqrt(sq / n) if n > 0 else 0.0)
+                n, _rms(n, sq))
 
     def _update_sums(self, frames: int) -> _RaySums:
         """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the

@@ -53,15 +53,23 @@ def _align(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int,
     """τ*, ``x̂(τ*), dx̂/dτ(τ*)`` (k, 2) and ``desired`` as a float array: refined from the
     grid's best phase, or from ``start`` [rad] (a warm start: no grid) when given. ValueError
     for ``params`` not (k, ·, 3) or ``desired`` not (k, 2)."""
-    params = as_params(model, params)
-    desired = np.ascontiguousarray(desired, dtype=float)
-    check_shape(desired, (params.shape[0], 2), "desired")
+    params, desired = _checked(model, params, desired)
     if start is None:
         start = _grid_start(model, params, desired, grid)
     x, d = np.empty_like(desired), np.empty_like(desired)
     tau = _refine(params, model == "projective", desired, float(start), iterations,
                   2 * np.pi / grid, x, d)
     return tau, x, d, desired
+
+
+def _checked(model: AnyModel, params: np.ndarray, desired: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``params`` (m, ·, 3) and ``desired`` (m, 2) as the compiled loops take them (C-ordered
+    floats); ValueError naming the one of another shape."""
+    params = as_params(model, params)
+    desired = np.ascontiguousarray(desired, dtype=float)
+    check_shape(desired, (params.shape[0], 2), "desired")
+    return params, desired
 
 
 def _grid_start(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: int) -> float:
@@ -107,10 +115,8 @@ def phase_task(model: AnyModel, params: np.ndarray, desired: np.ndarray,
     Returns:
         ``(τ*, x̂(τ*) (m, 2), e (2m,), L (2m, 6))``.
     """
-    params = as_params(model, params)
-    desired = np.ascontiguousarray(desired, dtype=float)
+    params, desired = _checked(model, params, desired)
     m = params.shape[0]
-    check_shape(desired, (m, 2), "desired")
     z = np.asarray(depth, dtype=float)
     inv_z = 1.0 / np.broadcast_to(z, (m,)) if z.ndim else np.full(m, 1.0 / float(z))
     return _phase_task(model, params, desired, inv_z, grid, start)
