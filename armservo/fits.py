@@ -369,9 +369,10 @@ def _basis_t(c: FloatArray, s: FloatArray) -> FloatArray:
 def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
     """``_monomials(ω_g t_n)`` laid out (g, 6, n); on a uniform ω grid by complex recurrence.
 
-    ``e^{iω_g t} = e^{iω_0 t} (e^{iΔω t})^g`` by a cumulative product: one transcendental pair per
-    sample instead of one per (ω, sample), error ~g·1e-16. The (g, 6, n) layout makes the
-    moments one GEMM with no transposed copy (see :class:`_Objective`).
+    ``e^{iω_g t} = e^{iω_0 t} (e^{iΔω t})^g`` by a running product (:func:`_recurrence_basis`):
+    one transcendental pair per sample instead of one per (ω, sample), error ~g·1e-16. The
+    (g, 6, n) layout makes the moments one GEMM with no transposed copy (see
+    :class:`_Objective`).
     """
     g = omegas.size
     d = float(omegas[1] - omegas[0]) if g > 1 else 0.0
@@ -381,11 +382,29 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
     if not uniform:
         ph = omegas[:, None] * t[None, :]
         return _basis_t(np.cos(ph), np.sin(ph))
-    z = np.empty((g, t.size), dtype=complex)
-    z[0] = np.exp(1j * omegas[0] * t)
-    z[1:] = np.exp(1j * d * t)
-    z = np.cumprod(z, axis=0)
-    return _basis_t(np.real(z), np.imag(z))
+    out = np.empty((g, 6, t.size))
+    _recurrence_basis(np.exp(1j * omegas[0] * t), np.exp(1j * d * t), out)
+    return out
+
+
+@numba.njit(cache=True)
+def _recurrence_basis(z0: NDArray[np.complex128], dz: NDArray[np.complex128], out: FloatArray
+                      ) -> None:
+    """``[1, c, s, c², cs, s²]`` of ``z_j = z0 dz^j`` (``c + i s``; z0, dz (n,)) into ``out``
+    (g, 6, n), each z_j the product ``z_{j-1} dz`` as numpy's ``cumprod`` of the same factors
+    forms it (bit for bit); compiled (a complex (g, n) cumprod and six (g, n) copies before)."""
+    z = z0.copy()
+    for j in range(out.shape[0]):
+        for i in range(z.shape[0]):
+            if j > 0:
+                z[i] = z[i] * dz[i]
+            c, s = z[i].real, z[i].imag
+            out[j, 0, i] = 1.0
+            out[j, 1, i] = c
+            out[j, 2, i] = s
+            out[j, 3, i] = c * c
+            out[j, 4, i] = c * s
+            out[j, 5, i] = s * s
 
 
 def _moments(mono: FloatArray, F: FloatArray) -> FloatArray:
@@ -789,29 +808,6 @@ def _adj3(A: FloatArray) -> tuple[FloatArray, FloatArray]:
     return adj, a * adj[..., 0, 0] + b * adj[..., 1, 0] + c * adj[..., 2, 0]
 
 
-def _det3(A: FloatArray) -> FloatArray:
-    """Determinant of (..., 3, 3) matrices (closed form)."""
-    a, b, c = A[..., 0, 0], A[..., 0, 1], A[..., 0, 2]
-    d, e, f = A[..., 1, 0], A[..., 1, 1], A[..., 1, 2]
-    g, h, i = A[..., 2, 0], A[..., 2, 1], A[..., 2, 2]
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-
-
-def _eig3_min(M: FloatArray) -> FloatArray:
-    """Smallest eigenvalue of (..., 3, 3) matrices with a real spectrum (closed form, Smith 1961).
-
-    With ``m = tr M / 3``, ``B = M - m I``, ``p = √(tr(B²)/6)``, ``r = det(B/p)/2``:
-    ``λ_min = m + 2p cos(acos(r)/3 + 2π/3)``. Only spectral invariants are used, so it also holds
-    for ``Q⁻¹S`` (similar to a symmetric matrix). Absolute error ~1e-16·‖M‖.
-    """
-    m = np.trace(M, axis1=-2, axis2=-1) / 3.0
-    B = M - m[..., None, None] * np.eye(3)
-    p = np.sqrt(np.maximum(np.einsum("...ij,...ji->...", B, B), 0.0) / 6.0)
-    ps = np.where(p > 0.0, p, 1.0)
-    r = np.clip(_det3(B / ps[..., None, None]) / 2.0, -1.0, 1.0)
-    return np.where(p > 0.0, m + 2.0 * p * np.cos(np.arccos(r) / 3.0 + TWO_PI / 3.0), m)
-
-
 def _harmonic_normal(
     mono: FloatArray, xc: FloatArray, w: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -826,31 +822,107 @@ def _harmonic_normal(
     return mom[:, :, 0][..., _IDX_HARM], np.swapaxes(mom[:, :, 1:, :3], -1, -2)
 
 
-def _projective_reduce(
-    mom: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Reduced DLT for g phase sets and k markers, from the moments (g, k, 4, 6) of the weights
-    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of Hartley-normalised samples (see :class:`_Objective`).
+@numba.njit(cache=True, error_model="numpy")
+def _projective_scores(mom: FloatArray, weight: FloatArray, ms0: FloatArray, out: FloatArray
+                       ) -> None:
+    """The projective objective of g phase sets (see :class:`_Objective`) into ``out`` (g,):
+    ``Σ_k weight_k λ_min,k``, or inf where that is not finite, from the moments ``mom``
+    (g, k, 4, 6) of the weights ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of k markers' Hartley-normalised
+    samples. Compiled: one loop over the (g, k) 3x3 problems (thirty numpy calls on (g, k, 3, 3)
+    stacks before, twenty times slower).
 
     The DLT equations ``x̂ (h3·u) - h1·u = 0``, ``ŷ (h3·u) - h2·u = 0`` (u = [cos φ, sin φ, 1]) are
     linear in h1, h2 for a fixed denominator row h3: ``h1 = Q⁻¹X h3``, ``h2 = Q⁻¹Y h3`` with
-    ``Q = Σ w u uᵀ``, ``X = Σ w x̂ u uᵀ``, ``Y = Σ w ŷ u uᵀ``, ``R = Σ w (x̂²+ŷ²) u uᵀ``. Left is
-    ``min h3ᵀ S h3`` with the Schur complement ``S = R - X Q⁻¹ X - Y Q⁻¹ Y``.
+    ``Q = Σ w u uᵀ`` (ridged), ``X = Σ w x̂ u uᵀ``, ``Y = Σ w ŷ u uᵀ``, ``R = Σ w (x̂²+ŷ²) u uᵀ``.
+    Left is ``min h3ᵀ S h3`` with the Schur complement ``S = R - X Q⁻¹ X - Y Q⁻¹ Y``
+    (symmetrised; ``Q⁻¹ = adj Q / det Q``).
 
     Normalisation ``h3ᵀ Q h3 = n``, i.e. mean squared homogeneous depth ``w = h3·u`` fixed, not
     ‖h3‖ = 1 or ‖H‖ = 1: the algebraic error of a sample is ``w_i e_i`` (``e_i`` its image error),
     so ``λ_min(S, Q) = min Σ w_i² e_i² / Σ w_i²`` is a depth-weighted mean squared image error. With
     ‖h3‖ = 1 the fit can make every w small (short arcs, phases near Nyquist) and the error vanish
     at wrong ω, which ruins the ω search.
-    Returns ``Q`` (ridged), its adjugate and determinant (Q⁻¹ = adj / det) and ``S``
-    (g, k, 3, 3).
+
+    λ_min, clipped at 0, is the smallest eigenvalue of ``M = Q⁻¹S`` (similar to a symmetric
+    matrix: a real spectrum) in closed form (Smith 1961): with ``m = tr M / 3``, ``B = M - m I``,
+    ``p = √(tr(B²)/6)``, ``r = det(B/p)/2``, ``λ_min = m + 2p cos(acos(r)/3 + 2π/3)``; absolute
+    error ~1e-16·‖M‖. Fewer than 3 distinct phases (ω at a multiple of Nyquist) make Q singular:
+    h3 can put every sample at w = 0 and λ -> 0. Such a marker scores ``ms0_k``, the mean squared
+    spread of its samples (the constant model's error), instead; ``λ_min(Q) >= 4 det / tr²``
+    flags it without an eigensolve: ``det Q <= 1e-12 tr(Q)³``.
     """
-    mats = mom[..., _IDX_PROJ]  # (g, k, 4, 3, 3)
-    Q, X, Y, R = _ridge(mats[:, :, 0]), mats[:, :, 1], mats[:, :, 2], mats[:, :, 3]
-    adj, det = _adj3(Q)
-    Z = (adj @ np.concatenate([X, Y], axis=-1)) / det[..., None, None]
-    S = R - X @ Z[..., :3] - Y @ Z[..., 3:]
-    return Q, adj, det, 0.5 * (S + np.swapaxes(S, -1, -2))
+    Q, X, Y, R = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    adj, Z, S, M = np.empty((3, 3)), np.empty((3, 6)), np.empty((3, 3)), np.empty((3, 3))
+    for g in range(mom.shape[0]):
+        tot = 0.0
+        for k in range(mom.shape[1]):
+            for i in range(3):
+                for j in range(3):
+                    m = _IDX_PROJ[i, j]
+                    Q[i, j], X[i, j] = mom[g, k, 0, m], mom[g, k, 1, m]
+                    Y[i, j], R[i, j] = mom[g, k, 2, m], mom[g, k, 3, m]
+            ridge = _RIDGE * (Q[0, 0] + Q[1, 1] + Q[2, 2]) + 1e-300
+            for i in range(3):
+                Q[i, i] += ridge
+            det = _adjugate(Q, adj)
+            for i in range(3):
+                for j in range(3):
+                    Z[i, j] = (adj[i, 0] * X[0, j] + adj[i, 1] * X[1, j] + adj[i, 2] * X[2, j]) / det
+                    Z[i, 3 + j] = (adj[i, 0] * Y[0, j] + adj[i, 1] * Y[1, j]
+                                   + adj[i, 2] * Y[2, j]) / det
+            for i in range(3):
+                for j in range(3):
+                    S[i, j] = (R[i, j] - (X[i, 0] * Z[0, j] + X[i, 1] * Z[1, j] + X[i, 2] * Z[2, j])
+                               - (Y[i, 0] * Z[0, 3 + j] + Y[i, 1] * Z[1, 3 + j]
+                                  + Y[i, 2] * Z[2, 3 + j]))
+            for i in range(3):
+                for j in range(i + 1, 3):
+                    S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
+            for i in range(3):
+                for j in range(3):
+                    M[i, j] = (adj[i, 0] * S[0, j] + adj[i, 1] * S[1, j] + adj[i, 2] * S[2, j]) / det
+            mean = (M[0, 0] + M[1, 1] + M[2, 2]) / 3.0
+            for i in range(3):
+                M[i, i] -= mean
+            b2 = 0.0  # tr(B²)
+            for i in range(3):
+                for j in range(3):
+                    b2 += M[i, j] * M[j, i]
+            p = math.sqrt(max(b2, 0.0) / 6.0)
+            lam = mean
+            if p > 0.0:
+                r = 0.5 * _det(M / p)
+                if r < -1.0:
+                    r = -1.0
+                elif r > 1.0:
+                    r = 1.0
+                lam = mean + 2.0 * p * math.cos(math.acos(r) / 3.0 + TWO_PI / 3.0)
+            if det <= 1e-12 * (Q[0, 0] + Q[1, 1] + Q[2, 2]) ** 3:
+                lam = ms0[k]
+            elif lam < 0.0:
+                lam = 0.0
+            tot += lam * weight[k]
+        out[g] = max(tot, 0.0) if math.isfinite(tot) else math.inf
+
+
+@numba.njit(cache=True)
+def _adjugate(A: FloatArray, adj: FloatArray) -> float:
+    """The adjugate of a 3x3 matrix A into ``adj`` (``A⁻¹ = adj / det A``); returns det A."""
+    a, b, c = A[0, 0], A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1], A[1, 2]
+    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+    adj[0, 0], adj[0, 1], adj[0, 2] = e * i - f * h, c * h - b * i, b * f - c * e
+    adj[1, 0], adj[1, 1], adj[1, 2] = f * g - d * i, a * i - c * g, c * d - a * f
+    adj[2, 0], adj[2, 1], adj[2, 2] = d * h - e * g, b * g - a * h, a * e - b * d
+    return a * adj[0, 0] + b * adj[1, 0] + c * adj[2, 0]
+
+
+@numba.njit(cache=True)
+def _det(A: FloatArray) -> float:
+    """Determinant of a 3x3 matrix (closed form)."""
+    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
+            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
 def _rms(err: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -913,7 +985,7 @@ def fit_trajectories(
     - projective: linear DLT ``x̂ × (Ĥ u) = 0`` on Hartley-normalised samples ``x̂ = T x̃``
       (centroid 0, mean distance √2), ``u = [cos φ, sin φ, 1]``, h1, h2 eliminated in closed form,
       the denominator row from the 3x3 generalised eigenproblem ``S h3 = λ Q h3`` (normalisation:
-      mean squared homogeneous depth fixed, see :func:`_projective_reduce`), then ``H = T⁻¹ Ĥ``,
+      mean squared homogeneous depth fixed, see :func:`_projective_scores`), then ``H = T⁻¹ Ĥ``,
       unit Frobenius norm, ``H[2,2] > 0``. Exact on the perspective image of uniform circular
       motion seen by a still camera (noise-free samples are reproduced to ~1e-12).
 
@@ -936,14 +1008,15 @@ def fit_trajectories(
         raise ValueError("t_ref must be finite")
     k = arr.shape[0]
     phase = omega * (tt - tr)
-    mean, cnt = _masked_mean(arr, mask)
-    w = mask.astype(float)
     c, s = np.cos(phase), np.sin(phase)
-    # Centred samples, zero on missing rows (arr is already 0 there: w zeroes the mean too).
-    d = (arr - mean[:, None, :]) * w[..., None]
     ok = np.ones(k, dtype=bool)
     with np.errstate(all="ignore"):
         if model == "harmonic":
+            mean, cnt = _masked_mean(arr, mask)
+            w = mask.astype(float)
+            # Centred samples, zero on missing rows (arr is already 0 there: w zeroes the mean).
+            d = (arr - mean[:, None, :]) * w[..., None]
+            spread = _spread_centred(d, cnt)
             mono = _monomials(phase[None, :])
             G, rhs = _harmonic_normal(mono, d, w)
             G, rhs = G[0], rhs[0]
@@ -952,12 +1025,15 @@ def fit_trajectories(
             lam = np.linalg.eigvalsh(G)
             ok &= lam[:, 0] > _RANK_TOL * np.maximum(lam[:, 2], 1e-300)
         else:
-            params, ok_p = _fit_projective(c, s, d, w, mean, cnt)
+            mean, cnt = np.empty((k, 2)), np.empty(k, dtype=np.int64)
+            spread, sigma, mom = np.empty(k), np.empty(k), np.empty((k, 4, 6))
+            _projective_moments(arr, mask, c, s, mean, cnt, spread, sigma, mom)
+            params, ok_p = _fit_projective(mom, sigma, mean)
             ok &= ok_p
         ok &= np.all(np.isfinite(params), axis=(1, 2))
         coverage = _coverage(phase[None, :], mask)
     few = cnt < MIN_SAMPLES[model]
-    still = _spread_centred(d, cnt) < still_tol
+    still = spread < still_tol
     codes = np.select(
         [few, still, ~ok, coverage < min_coverage],
         [
@@ -974,40 +1050,26 @@ def fit_trajectories(
     constant = few | still | ~ok
     if constant.any():
         params = np.where(constant[:, None, None], _constant_params(model, mean), params)
-    residual = _rms_rows(_predict_cs(model, params, c, s), arr, w, cnt)
-    residual = np.where(np.isfinite(residual), residual, 0.0)
+    if model == "harmonic":
+        residual = _rms_rows(_predict_cs(model, params, c, s), arr, mask, cnt)
+        residual = np.where(np.isfinite(residual), residual, 0.0)
+    else:
+        residual = np.empty(k)
+        _projective_residual(params, arr, mask, c, s, residual)
     return _make_fit(model, omega, tr, params, residual, cnt, coverage, codes)
 
 
-def _fit_projective(
-    c: FloatArray, s: FloatArray, d: FloatArray, w: FloatArray, mean: FloatArray,
-    cnt: NDArray[np.int64],
-) -> tuple[FloatArray, NDArray[np.bool_]]:
+def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
+                    ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Projective fit of k markers at one set of phases: params H (k, 3, 3) and rank/depth ok (k,).
 
-    ``c, s`` (n,) cosines and sines of the phases, ``d`` (k, n, 2) centred samples (0 where
-    missing), ``w`` (k, n) 0/1 weights. The single-ω case of :func:`_projective_reduce`, written
-    for one phase set: Q⁻¹ comes from the Cholesky factor the generalised eigenproblem needs
-    anyway, so no adjugate.
+    ``mom`` (k, 4, 6), ``sigma`` (k,), ``mean`` (k, 2): the moments, Hartley scales and means of
+    :func:`_projective_moments`. The single-ω case of :func:`_projective_scores`, written for one
+    phase set: Q⁻¹ comes from the Cholesky factor the generalised eigenproblem needs anyway, so
+    no adjugate.
     """
-    k = d.shape[0]
-    # Hartley normalisation (see _hartley): centroid 0, mean distance √2.
-    mean_dist = np.sum(np.hypot(d[..., 0], d[..., 1]), axis=1) / np.maximum(cnt, 1)
-    sigma = np.where(mean_dist > 1e-300, math.sqrt(2.0) / np.maximum(mean_dist, 1e-300), 1.0)
-    xh = d * sigma[:, None, None]  # 0 on missing rows
-    F = np.empty((k, 4, d.shape[1]))
-    F[:, 0] = w
-    F[:, 1] = xh[..., 0]
-    F[:, 2] = xh[..., 1]
-    F[:, 3] = xh[..., 0] ** 2 + xh[..., 1] ** 2
-    mono = np.empty((c.size, 6))
-    mono[:, 0] = 1.0
-    mono[:, 1] = c
-    mono[:, 2] = s
-    mono[:, 3] = c * c
-    mono[:, 4] = c * s
-    mono[:, 5] = s * s
-    mom = (F @ mono)[..., _IDX_PROJ]  # (k, 4, 3, 3): Q, X, Y, R of _projective_reduce
+    k = mom.shape[0]
+    mom = mom[..., _IDX_PROJ]  # (k, 4, 3, 3): Q, X, Y, R of _projective_scores
     Q, X, Y, R = _ridge(mom[:, 0]), mom[:, 1], mom[:, 2], mom[:, 3]
     eye = np.eye(3)
     finite = np.all(np.isfinite(mom), axis=(1, 2, 3))
@@ -1045,6 +1107,72 @@ def _fit_projective(
     return params, ok
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _projective_moments(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray,
+                        mean: FloatArray, cnt: NDArray[np.int64], spread: FloatArray,
+                        sigma: FloatArray, mom: FloatArray) -> None:
+    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)) at phases with
+    cosines and sines ``c, s`` (n,): the count and mean of its samples (``cnt`` (k,), ``mean``
+    (k, 2), 0 if none), their spread (``spread`` (k,), :func:`_spread_centred`), their Hartley
+    scale (``sigma`` (k,), :func:`_hartley`) and the moments ``mom`` (k, 4, 6) of the weights
+    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of the normalised samples ``x̂ = σ (x - mean)`` over the phase
+    monomials ``[1, c, s, c², cs, s²]`` (see :func:`_projective_scores`); compiled, three passes
+    over each marker's samples (a dozen (k, n, 2) numpy passes and a GEMM before)."""
+    for k in range(arr.shape[0]):
+        n, sx, sy = 0, 0.0, 0.0
+        for j in range(arr.shape[1]):
+            if mask[k, j]:
+                n += 1
+                sx += arr[k, j, 0]
+                sy += arr[k, j, 1]
+        mx = sx / n if n and math.isfinite(sx / n) else 0.0
+        my = sy / n if n and math.isfinite(sy / n) else 0.0
+        cnt[k], mean[k, 0], mean[k, 1] = n, mx, my
+        sxx = syy = sxy = dist = 0.0
+        for j in range(arr.shape[1]):
+            if mask[k, j]:
+                dx, dy = arr[k, j, 0] - mx, arr[k, j, 1] - my
+                sxx += dx * dx
+                syy += dy * dy
+                sxy += dx * dy
+                dist += math.sqrt(dx * dx + dy * dy)  # (|x| <= 1e6: no overflow)
+        m = max(n, 1)
+        sxx, syy, sxy, dist = sxx / m, syy / m, sxy / m, dist / m
+        lam = 0.5 * (sxx + syy) + math.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
+        spread[k] = math.sqrt(max(lam, 0.0))
+        sig = math.sqrt(2.0) / dist if dist > 1e-300 else 1.0
+        sigma[k] = sig
+        mom[k] = 0.0
+        for j in range(arr.shape[1]):
+            if mask[k, j]:
+                x, y = sig * (arr[k, j, 0] - mx), sig * (arr[k, j, 1] - my)
+                cj, sj = c[j], s[j]
+                mono = (1.0, cj, sj, cj * cj, cj * sj, sj * sj)
+                for f, v in enumerate((1.0, x, y, x * x + y * y)):
+                    for i in range(6):
+                        mom[k, f, i] += v * mono[i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _projective_residual(params: FloatArray, arr: FloatArray, mask: NDArray[np.bool_],
+                         c: FloatArray, s: FloatArray, out: FloatArray) -> None:
+    """Per marker (k,), the RMS over its ``mask`` samples ``arr`` (k, n, 2) of the miss of its
+    projective trajectory ``params`` (k, 3, 3) at phases with cosines and sines ``c, s`` (n,),
+    into ``out`` (0 where not finite or no sample); compiled."""
+    for k in range(arr.shape[0]):
+        H = params[k]
+        n, sq = 0, 0.0
+        for j in range(arr.shape[1]):
+            if mask[k, j]:
+                w = H[2, 0] * c[j] + H[2, 1] * s[j] + H[2, 2]
+                ex = (H[0, 0] * c[j] + H[0, 1] * s[j] + H[0, 2]) / w - arr[k, j, 0]
+                ey = (H[1, 0] * c[j] + H[1, 1] * s[j] + H[1, 2]) / w - arr[k, j, 1]
+                sq += ex * ex + ey * ey
+                n += 1
+        r = math.sqrt(sq / max(n, 1))
+        out[k] = r if math.isfinite(r) else 0.0
+
+
 def _spread_centred(d: FloatArray, cnt: NDArray[np.int64]) -> FloatArray:
     """RMS extent (k,) [normalised] of centred samples ``d`` (k, n, 2), 0 on missing rows, along
     their principal axis: ``sqrt(λ_max(cov))``; noise of σ per axis gives ≈ σ, a circle of
@@ -1069,11 +1197,11 @@ def _predict_cs(model: AnyModel, params: FloatArray, c: FloatArray, s: FloatArra
     return params @ U
 
 
-def _rms_rows(pred: FloatArray, arr: FloatArray, w: FloatArray, cnt: NDArray[np.int64]
-              ) -> FloatArray:
-    """Per-marker RMS over valid samples (k,) of ``pred`` (k, 2, n) - ``arr`` (k, n, 2)."""
+def _rms_rows(pred: FloatArray, arr: FloatArray, mask: NDArray[np.bool_],
+              cnt: NDArray[np.int64]) -> FloatArray:
+    """Per-marker RMS over the ``mask`` samples (k,) of ``pred`` (k, 2, n) - ``arr`` (k, n, 2)."""
     e = pred - np.swapaxes(arr, 1, 2)
-    sq = np.where(w > 0.0, e[:, 0] ** 2 + e[:, 1] ** 2, 0.0)
+    sq = np.where(mask, e[:, 0] ** 2 + e[:, 1] ** 2, 0.0)
     return np.sqrt(np.sum(sq, axis=1) / np.maximum(cnt, 1))
 
 
@@ -1132,7 +1260,7 @@ class _Objective:
     """Pooled mean-square fit residual over markers as a vectorised function of ω (g,) -> (g,).
 
     harmonic: ``Σ_k RSS_k / N`` (image error² [normalised²]); projective:
-    ``Σ_k n_k λ_min,k / σ_k² / N`` (depth-weighted image error², see :func:`_projective_reduce`).
+    ``Σ_k n_k λ_min,k / σ_k² / N`` (depth-weighted image error², see :func:`_projective_scores`).
     Minimising the mean square (not its root) keeps the minimum quadratic for :func:`_refine`.
     """
 
@@ -1181,17 +1309,10 @@ class _Objective:
                     adj, det = _adj3(_ridge(G))
                     fit = np.sum(rhs * (adj @ rhs), axis=(-1, -2)) / det  # tr(rhsᵀ G⁻¹ rhs)
                     tot = self.ss - np.sum(fit, axis=1)
+                    out[i : i + self.chunk] = np.where(np.isfinite(tot), np.maximum(tot, 0.0),
+                                                       np.inf)
                 else:
-                    Q, adj, det, S = _projective_reduce(mom)
-                    lam = np.maximum(_eig3_min((adj @ S) / det[..., None, None]), 0.0)  # eig(Q⁻¹S)
-                    # Fewer than 3 distinct phases (ω at a multiple of Nyquist): Q is singular, h3
-                    # can put every sample at w = 0 and λ -> 0. Score such ω as "no fit" instead:
-                    # the mean squared spread of the marker (the constant model's error).
-                    # (λ_min >= 4 det / tr²: a small det/tr³ flags it without an eigensolve)
-                    singular = det <= 1e-12 * np.trace(Q, axis1=-2, axis2=-1) ** 3
-                    lam = np.where(singular, self.ms0[None, :], lam)
-                    tot = lam @ self.weight
-                out[i : i + self.chunk] = np.where(np.isfinite(tot), np.maximum(tot, 0.0), np.inf)
+                    _projective_scores(mom, self.weight, self.ms0, out[i : i + self.chunk])
         return out / self.n_total
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import enum
 import math
-import warnings
 from dataclasses import dataclass, replace
 from typing import Literal, NamedTuple
 
@@ -24,6 +23,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from armservo._frozen import frozen
+from armservo._validate import check_shape
 from armservo.fits import (
     FitStatus,
     OmegaEstimate,
@@ -189,17 +189,81 @@ class TraceBuffer:
         (m, n) when per sample).
         """
         s = self._slice(last)
-        Z = np.asarray(depth, dtype=float)
         ray = self._ray[:, s] if markers is None else self._ray[markers, s]
-        # X_w = Z R_j [x, y, 1]ᵀ + p_j; as rows X_c = (X_w - p_now) R_now.
-        Xw = ray * (Z[:, :, None] if Z.ndim == 2 else Z)
-        Xw += self._p[s] - np.asarray(camera_pose.translation)
-        X = (Xw.reshape(-1, 3) @ np.asarray(camera_pose.rotation)).reshape(Xw.shape)  # one GEMM
-        z = X[..., 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            out = X[..., :2] / z[..., None]
-        out[z <= 1e-6] = np.nan
+        Z = np.asarray(depth, dtype=float)
+        if Z.ndim:
+            check_shape(Z, ray.shape[:2], "depth")
+        out = np.empty((*ray.shape[:2], 2))
+        _compensate(ray, np.broadcast_to(Z, ray.shape[:2]), self._p[s],
+                    np.asarray(camera_pose.translation), np.asarray(camera_pose.rotation), out)
         return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _compensate(rays: FloatArray, Z: FloatArray, positions: FloatArray, p: FloatArray,
+                R: FloatArray, out: FloatArray) -> None:
+    """Samples (k, n) seen along world rays ``r`` (k, n, 3) from positions ``p_j`` (n, 3) [m],
+    at depths Z (k, n) [m], projected into the camera (R, p) (world <- camera) into ``out``
+    (k, n, 2): ``X = Rᵀ(Z r + p_j - p)``, ``out = X[:2] / X[2]``, NaN behind the camera
+    (``X[2] <= 1e-6``) and for unseen samples (NaN rays); compiled (six (k, n, 3) numpy passes
+    and a GEMM before)."""
+    for j in range(rays.shape[1]):
+        d0, d1, d2 = positions[j, 0] - p[0], positions[j, 1] - p[1], positions[j, 2] - p[2]
+        for k in range(rays.shape[0]):
+            z = Z[k, j]
+            w0 = rays[k, j, 0] * z + d0
+            w1 = rays[k, j, 1] * z + d1
+            w2 = rays[k, j, 2] * z + d2
+            depth = w0 * R[0, 2] + w1 * R[1, 2] + w2 * R[2, 2]
+            if depth > 1e-6:
+                out[k, j, 0] = (w0 * R[0, 0] + w1 * R[1, 0] + w2 * R[2, 0]) / depth
+                out[k, j, 1] = (w0 * R[0, 1] + w1 * R[1, 1] + w2 * R[2, 1]) / depth
+            else:  # behind the camera, or an unseen sample (NaN)
+                out[k, j, 0] = out[k, j, 1] = np.nan
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _orbit_depths(M: FloatArray, U: FloatArray, rays: FloatArray, positions: FloatArray,
+                  valid: NDArray[np.bool_], base: FloatArray, Z: FloatArray,
+                  ok: NDArray[np.bool_]) -> None:
+    """The depths (k, n) [m] of :meth:`TraceEstimator._depths` into Z: each sample's along its
+    capture ray ``r`` (k, n, 3) from ``p_j`` (n, 3), the projection ``(X - p_j)·r / r·r`` of its
+    orbit point ``X = M_k U_j`` (M (k, 3, 3), U = [cos φ, sin φ, 1] (3, n)), where that point
+    lies within :data:`_RAY_TOL` · Z of the ray and Z > 5 cm for a ``valid`` marker (``ok``
+    (k, n) True), else ``base`` (k, n); compiled (eight (k, n, 3) numpy passes before)."""
+    tol2 = _RAY_TOL * _RAY_TOL
+    for k in range(rays.shape[0]):
+        for j in range(rays.shape[1]):
+            dr = rr = dd = 0.0
+            for a in range(3):
+                d = M[k, a, 0] * U[0, j] + M[k, a, 1] * U[1, j] + M[k, a, 2] * U[2, j] \
+                    - positions[j, a]
+                r = rays[k, j, a]
+                dr += d * r
+                rr += r * r
+                dd += d * d
+            z = dr / rr  # (|r| >= 1: its third coordinate is 1; NaN for an unseen sample)
+            ok[k, j] = valid[k] and z > 0.05 and dd - dr * z <= tol2 * z * z
+            Z[k, j] = z if ok[k, j] else base[k, j]
+
+
+@numba.njit(cache=True)
+def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> None:
+    """The median over markers of each frame's ``ok`` depths (Z, ok (k, n)) into ``out`` (n,),
+    NaN where none; bit for bit ``np.nanmedian(np.where(ok, Z, nan), axis=0)``, compiled (that
+    took 0.7 ms of a 64-marker refit)."""
+    buf = np.empty(Z.shape[0])
+    for j in range(Z.shape[1]):
+        m = 0
+        for k in range(Z.shape[0]):
+            if ok[k, j]:
+                buf[m] = Z[k, j]
+                m += 1
+        if m == 0:
+            out[j] = np.nan
+            continue
+        v = np.sort(buf[:m])
+        out[j] = v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2.0
 
 
 @numba.njit(cache=True)
@@ -653,21 +717,16 @@ class TraceEstimator:
         U = np.stack([np.cos(ph), np.sin(ph), np.ones_like(ph)])  # (3, n)
         base = self._depths_profile(params, valid, U, depth)
         ray, p = self.buffer.rays(t.size, markers)  # the window: the newest t.size frames
-        d = np.matmul(M, U).transpose(0, 2, 1) - p  # (k, n, 3): capture camera -> orbit point
-        dr = np.einsum("kni,kni->kn", d, ray)
-        Z = dr / np.einsum("kni,kni->kn", ray, ray)  # (|r| >= 1: its third coordinate is 1)
-        off2 = np.einsum("kni,kni->kn", d, d) - dr * Z  # squared distance of the point to the ray
-        ok = valid[:, None] & (Z > 0.05) & (off2 <= (_RAY_TOL * Z) ** 2)
-        Z = np.where(ok, Z, base)  # (unseen samples: NaN rays, not ok)
+        Z, ok = np.empty(base.shape), np.empty(base.shape, dtype=bool)
+        _orbit_depths(M, U, ray, p, valid, base, Z, ok)  # (unseen samples: NaN rays, not ok)
         lost = ~valid
         if lost.any() and int(np.count_nonzero(valid)) >= _BODY_MARKERS:
             # A marker without a trusted orbit (new in view, or its fit an outlier) would take
             # Ẑ, the depth in the fit's camera: wrong by the camera's motion since its sample
             # (150 px off after a 25 cm approach). The orbit depths of the markers trusted in
             # the same frame say where the body was seen from there; take their median.
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # frames with no orbit depth
-                frame = np.nanmedian(np.where(ok, Z, np.nan), axis=0)  # (n,)
+            frame = np.empty(t.size)
+            _frame_medians(Z, ok, frame)
             Z[lost] = np.where(np.isnan(frame), Z[lost], frame)
         return Z
 

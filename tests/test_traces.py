@@ -94,6 +94,17 @@ def test_compensating_some_markers_gives_their_rows_of_the_whole_window() -> Non
         np.testing.assert_array_equal(part, whole[idx])
 
 
+def test_compensation_depths_of_another_shape_raise() -> None:
+    """A depth per frame (n,), or per sample of another window, is no depth of these samples."""
+    buf = TraceBuffer(3, capacity=10)
+    for i in range(6):
+        buf.push(float(i), np.zeros((3, 2)), pin.SE3.Identity())
+    for depth in (np.ones(6), np.ones((3, 5)), np.ones((3, 6, 1))):
+        with pytest.raises(ValueError, match="depth must have shape"):
+            buf.compensated(pin.SE3.Identity(), depth)
+    assert buf.compensated(pin.SE3.Identity(), np.ones((3, 6))).shape == (3, 6, 2)
+
+
 def test_compensation_error_vanishes_when_the_camera_stands_still() -> None:
     P = np.array([[0.05, -0.02, 0.5], [-0.04, 0.03, 0.7]])
     pose = pin.SE3(np.eye(3), np.array([0.01, 0.0, 0.0]))

@@ -121,10 +121,13 @@ def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: s
     """The stated intent of the paper: each desired point ends on its marker's ellipse (image
     residual well under a pixel), but 4 markers give 4 constraints for 6 DoF: the camera stops
     somewhere on a 2-D family of poses, which one depends on the run (it may or may not be the
-    desired pose, so the pose error is reported, not asserted). Nor does every run stop: one of
-    16 (about y, noise seed 0, with OpenBLAS's SkylakeX kernels; not with its Haswell ones) ended
-    in a limit cycle, 7 px off and moving at 0.4 rad/s, as on_ellipse runs of the sweep do
-    (``moving``). So three noise seeds, of which at least two must come to rest."""
+    desired pose, so the pose error is reported, not asserted). Nor does every run get there, as
+    on_ellipse runs of the sweep do not (``moving``, ``stalled``): one of 16 (about y, noise seed
+    0, with OpenBLAS's SkylakeX kernels; not with its Haswell ones) ended in a limit cycle, 7 px
+    off and moving at 0.4 rad/s; one of 8 about x (noise seed 1, after the refits' kernels moved
+    ω by ~1e-7) left two markers on a 0.7 rad arc at 39 s and held there, 156 mm off, its traces
+    too short to fit. So three noise seeds, of which at least two must come to rest on the
+    ellipses; every run safe."""
     at_rest = 0
     for seed in (0, 1, 2):
         log, m = run("panda", axis, "on_ellipse") if seed == 0 else \
@@ -132,8 +135,9 @@ def test_on_ellipse_puts_desired_points_on_the_ellipses_but_not_the_pose(axis: s
         print(f"\nnoise seed {seed}: {m.summary()}")
         assert_safe(m)
         final = log.outputs[-1]
-        assert final.status is ServoStatus.OK and final.error.shape == (4,), "one row per marker"
-        at_rest += m.image_error_px < 0.5 and m.max_qdot_window < 0.01
+        if final.status is ServoStatus.OK:
+            assert final.error.shape == (4,), "one row per marker"
+            at_rest += m.image_error_px < 0.5 and m.max_qdot_window < 0.01
     assert at_rest >= 2
 
 

@@ -1,0 +1,223 @@
+"""The compiled kernels of the refits (ω search, trajectory fits, compensation, sample depths)
+against independent references: the generalised eigenproblem they solve in closed form, and the
+numpy expressions they replaced (to round-off, or bit for bit where they promise it)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+from numpy.typing import NDArray
+
+import armservo.fits as fits
+import armservo.traces as traces
+
+FloatArray = NDArray[np.float64]
+
+
+def _samples(rng: np.random.Generator, k: int, n: int, seen: float = 0.8
+             ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray, FloatArray]:
+    """k noisy perspective ellipses (k, n, 2) [normalised], missing rows 0, their mask, and the
+    cosines and sines of the n phases."""
+    phase = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+    c, s = np.cos(phase), np.sin(phase)
+    H = rng.normal(size=(k, 3, 3)) * [[0.1], [0.1], [0.02]] + np.array(
+        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    p = H @ np.stack([c, s, np.ones(n)])  # (k, 3, n)
+    arr = np.moveaxis(p[:, :2] / p[:, 2:], 1, 2) + rng.normal(0.0, 1e-3, (k, n, 2))
+    mask = rng.random((k, n)) < seen
+    arr[~mask] = 0.0
+    return arr, mask, c, s
+
+
+def _moments_numpy(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray
+                   ) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
+    """Mean, count, spread, Hartley scale and moments (k, 4, 6), the numpy way."""
+    mean, cnt = fits._masked_mean(arr, mask)
+    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
+    spread = fits._spread_centred(d, cnt)
+    xh, sigma = fits._hartley(arr, mask, mean)
+    w = mask.astype(float)
+    F = np.stack([w, xh[..., 0], xh[..., 1], xh[..., 0] ** 2 + xh[..., 1] ** 2], axis=1)
+    mono = np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=1)  # (n, 6)
+    return mean, cnt, spread, sigma, F @ mono
+
+
+def _moments_kernel(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray
+                    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
+    k = arr.shape[0]
+    out = (np.empty((k, 2)), np.empty(k, dtype=np.int64), np.empty(k), np.empty(k),
+           np.empty((k, 4, 6)))
+    fits._projective_moments(arr, mask, c, s, *out)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_projective_moments_are_the_numpy_ones(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    arr, mask, c, s = _samples(rng, 9, 60)
+    mask[0] = False  # a marker never seen: count 0, mean 0, scale 1
+    mask[1, 1:] = False  # seen once
+    arr[~mask] = 0.0  # (missing rows are 0, as fit_trajectories' window check makes them)
+    for want, got in zip(_moments_numpy(arr, mask, c, s), _moments_kernel(arr, mask, c, s),
+                         strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert _moments_kernel(arr, mask, c, s)[3][0] == 1.0
+
+
+def _lambda_min(mom: FloatArray) -> float:
+    """min λ of S h = λ Q h for one marker's moments (4, 6), by LAPACK's generalised eigh."""
+    Q, X, Y, R = (mom[f][fits._IDX_PROJ] for f in range(4))
+    Q = Q + (fits._RIDGE * np.trace(Q) + 1e-300) * np.eye(3)
+    S = R - X @ np.linalg.solve(Q, X) - Y @ np.linalg.solve(Q, Y)
+    return float(sla.eigh(0.5 * (S + S.T), Q, eigvals_only=True)[0])
+
+
+def _scores(mom: FloatArray, weight: FloatArray, ms0: FloatArray) -> FloatArray:
+    out = np.empty(mom.shape[0])
+    fits._projective_scores(mom, weight, ms0, out)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_projective_scores_solve_the_generalised_eigenproblem(seed: int) -> None:
+    """Σ_k weight_k λ_min(S_k, Q_k) for g phase sets: the closed form against LAPACK."""
+    rng = np.random.default_rng(seed)
+    g, k, n = 6, 5, 80
+    arr, mask, _, _ = _samples(rng, k, n)
+    mom = np.empty((g, k, 4, 6))
+    for i in range(g):  # the same samples under g phase sets: near and far from the true one
+        phase = np.sort(rng.uniform(0.0, 2.0 * np.pi, n))
+        mom[i] = _moments_kernel(arr, mask, np.cos(phase), np.sin(phase))[4]
+    weight, ms0 = rng.uniform(0.5, 2.0, k), rng.uniform(0.5, 2.0, k)
+    want = [sum(weight[m] * max(_lambda_min(mom[i, m]), 0.0) for m in range(k)) for i in range(g)]
+    np.testing.assert_allclose(_scores(mom, weight, ms0), want, rtol=1e-7, atol=1e-14)
+
+
+def test_projective_scores_of_singular_and_non_finite_moments() -> None:
+    """Fewer than 3 distinct phases make Q singular: the marker scores ms0; non-finite moments
+    score inf."""
+    rng = np.random.default_rng(3)
+    arr, mask, _, _ = _samples(rng, 2, 40)
+    two = np.where(np.arange(40) % 2 == 0, 0.0, np.pi)  # two phases only
+    mom = _moments_kernel(arr, mask, np.cos(two), np.sin(two))[4][None]
+    weight, ms0 = np.array([1.0, 3.0]), np.array([0.25, 0.5])
+    assert _scores(mom, weight, ms0)[0] == pytest.approx(0.25 + 1.5, rel=1e-15)
+    bad = mom.copy()
+    bad[0, 1, 0, 0] = np.nan
+    assert _scores(bad, weight, ms0)[0] == math.inf
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 40), st.integers(0, 30), st.floats(-50.0, 50.0), st.floats(-0.5, 0.5),
+       st.integers(0, 2**32 - 1))
+def test_recurrence_basis_is_numpys_cumprod_bit_for_bit(g: int, n: int, w0: float, dw: float,
+                                                        seed: int) -> None:
+    t = np.random.default_rng(seed).uniform(-20.0, 20.0, n)
+    z0, dz = np.exp(1j * w0 * t), np.exp(1j * dw * t)
+    z = np.empty((g, n), dtype=complex)
+    z[0], z[1:] = z0, dz
+    z = np.cumprod(z, axis=0)
+    c, s = np.real(z), np.imag(z)
+    want = np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=1)
+    got = np.empty((g, 6, n))
+    fits._recurrence_basis(z0, dz, got)
+    assert np.array_equal(got, want)
+
+
+def test_grid_monomials_are_the_phase_monomials() -> None:
+    t = np.linspace(-3.0, 0.0, 97)
+    om = np.linspace(0.5, 2.5, 33)
+    ph = om[:, None] * t
+    want = np.stack([np.ones_like(ph), np.cos(ph), np.sin(ph), np.cos(ph) ** 2,
+                     np.cos(ph) * np.sin(ph), np.sin(ph) ** 2], axis=1)
+    np.testing.assert_allclose(fits._grid_monomials(om, t), want, atol=1e-13)
+
+
+def test_projective_residual_is_the_rms_miss() -> None:
+    rng = np.random.default_rng(4)
+    arr, mask, c, s = _samples(rng, 6, 50)
+    mask[0] = False
+    params = rng.normal(size=(6, 3, 3)) * 0.1 + np.diag([0.0, 0.0, 1.0])
+    got = np.empty(6)
+    fits._projective_residual(params, arr, mask, c, s, got)
+    cnt = mask.sum(axis=1)
+    want = fits._rms_rows(fits._predict_cs("projective", params, c, s), arr, mask, cnt)
+    np.testing.assert_allclose(got, want, rtol=1e-13)
+    assert got[0] == 0.0
+    params[1, 2] = 0.0  # w = 0: an infinite miss reads 0, as numpy's where(isfinite) made it
+    fits._projective_residual(params, arr, mask, c, s, got)
+    assert got[1] == 0.0
+
+
+def _rotation(rng: np.random.Generator) -> FloatArray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def test_compensate_is_the_numpy_formula() -> None:
+    """``X = Rᵀ(Z r + p_j - p)``, ``X[:2] / X[2]``; NaN behind the camera and for unseen rays."""
+    rng = np.random.default_rng(5)
+    k, n = 7, 30
+    rays = rng.normal(size=(k, n, 3)) * [0.3, 0.3, 0.1] + [0.0, 0.0, 1.0]
+    rays[2, 4] = np.nan
+    P = rng.normal(size=(n, 3)) * 0.1
+    Z = rng.uniform(0.2, 1.0, (k, n))
+    R, p = _rotation(rng), rng.normal(size=3) * 0.1  # (a random camera: some points behind it)
+    X = ((rays * Z[..., None] + P - p).reshape(-1, 3) @ R).reshape(k, n, 3)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        want = X[..., :2] / X[..., 2:]
+    want[X[..., 2] <= 1e-6] = np.nan
+    got = np.empty((k, n, 2))
+    traces._compensate(rays, Z, P, p, R, got)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
+    assert np.isnan(got[2, 4]).all() and 1 < np.isnan(got[..., 0]).sum() < k * n - 1
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+
+
+def test_orbit_depths_are_the_numpy_formula() -> None:
+    """The projection of each orbit point on its capture ray where it lies within the ray
+    tolerance, else the fallback depth; unseen samples (NaN rays) and distrusted markers too."""
+    rng = np.random.default_rng(6)
+    k, n = 6, 40
+    M = rng.normal(size=(k, 3, 3)) * 0.05 + np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0.5]])
+    ph = rng.uniform(0, 2 * np.pi, n)
+    U = np.stack([np.cos(ph), np.sin(ph), np.ones(n)])
+    P = rng.normal(size=(n, 3)) * 0.02
+    X = np.matmul(M, U).transpose(0, 2, 1)  # (k, n, 3) orbit points
+    rays = (X - P) / (X - P)[..., 2:] + rng.normal(0.0, 0.05, (k, n, 3)) * [1, 1, 0]
+    rays[1, 3] = np.nan
+    valid = np.array([True, True, False, True, True, True])
+    base = rng.uniform(0.3, 0.6, (k, n))
+    d = X - P
+    dr = np.einsum("kni,kni->kn", d, rays)
+    Zw = dr / np.einsum("kni,kni->kn", rays, rays)
+    off2 = np.einsum("kni,kni->kn", d, d) - dr * Zw
+    ok_w = valid[:, None] & (Zw > 0.05) & (off2 <= (traces._RAY_TOL * Zw) ** 2)
+    Z, ok = np.empty((k, n)), np.empty((k, n), dtype=bool)
+    traces._orbit_depths(M, U, rays, P, valid, base, Z, ok)
+    assert 0 < ok_w.sum() < ok_w.size - n  # both branches taken
+    assert np.array_equal(ok, ok_w)
+    np.testing.assert_allclose(Z, np.where(ok_w, Zw, base), rtol=1e-13)
+    assert not ok[1, 3] and not ok[2].any()
+
+
+@settings(max_examples=200, deadline=None)
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 12), st.integers(0, 6)),
+                  elements=st.floats(0.05, 5.0).map(lambda x: round(x, 2))),
+       st.integers(0, 2**32 - 1))
+def test_frame_medians_are_nanmedian_bit_for_bit(Z: FloatArray, seed: int) -> None:
+    ok = np.random.default_rng(seed).random(Z.shape) < 0.6
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # frames with nothing ok
+        want = np.nanmedian(np.where(ok, Z, np.nan), axis=0)
+    got = np.empty(Z.shape[1])
+    traces._frame_medians(Z, ok, got)
+    assert np.array_equal(got, want, equal_nan=True)
