@@ -391,8 +391,9 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
 def _recurrence_basis(z0: NDArray[np.complex128], dz: NDArray[np.complex128], out: FloatArray
                       ) -> None:
     """``[1, c, s, c², cs, s²]`` of ``z_j = z0 dz^j`` (``c + i s``; z0, dz (n,)) into ``out``
-    (g, 6, n), each z_j the product ``z_{j-1} dz`` as numpy's ``cumprod`` of the same factors
-    forms it (bit for bit); compiled (a complex (g, n) cumprod and six (g, n) copies before)."""
+    (g, 6, n), each z_j the product ``z_{j-1} dz``, as numpy's ``cumprod`` of the same factors
+    forms it (to half an ulp a step: numpy's complex multiply rounds differently on some array
+    lengths); compiled (a complex (g, n) cumprod and six (g, n) copies before)."""
     z = z0.copy()
     for j in range(out.shape[0]):
         for i in range(z.shape[0]):
