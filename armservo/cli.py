@@ -201,6 +201,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_warm_up(args: argparse.Namespace) -> int:
+    from armservo.warmup import warm_up
+
+    print(f"the servo's kernels are ready: {warm_up():.1f} s")
+    return 0
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from armservo.demo import run_from_args
 
@@ -385,6 +392,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plot", action="store_true", help="do not write sweep.png")
     p.add_argument("--quiet", action="store_true", help="no line per run")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "warm-up", help="compile the servo's kernels before a real-time loop",
+        description="Step short simulated episodes (every law, both modes, lost markers, a still "
+                    "target) so that every compiled kernel of the servo's step is compiled, or "
+                    "loaded from numba's cache: about 30 s the first time after an install, 1-3 s "
+                    "after. Run it once before driving a real arm: a kernel compiled inside the "
+                    "loop holds the last command meanwhile.")
+    p.set_defaults(func=_cmd_warm_up)
 
     from armservo.demo import add_arguments as _demo_arguments
 

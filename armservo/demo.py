@@ -340,6 +340,10 @@ def run_demo(
     say(f"{cfg.robot}: law {cfg.law} ({cfg.mode}), satellite spinning at {cfg.rate} rad/s about the "
         f"desired camera's {cfg.axis} axis, start {d * 100:.1f} cm / {a:.1f} deg from the desired pose, "
         f"{cfg.duration:g} s {'in real time' if realtime else 'as fast as possible'}")
+    if realtime:  # (a kernel compiled inside the paced loop would stall it: armservo.warmup)
+        from armservo.warmup import warm_up
+
+        say(f"kernels ready in {warm_up():.1f} s (compiled on the first run after an install)")
 
     viewer: MeshcatViewer | None = None
     url: str | None = None

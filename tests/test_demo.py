@@ -246,7 +246,8 @@ def test_live_demo_renders_in_chromium_and_ctrl_c_leaves_cleanly(tmp_path: Path)
     out, err = _Lines(proc.stdout), _Lines(proc.stderr)  # type: ignore[arg-type]
     browser = None
     try:
-        url = out.wait_for(r"^viewer: (http://\S+)", 60).group(1)
+        # (120 s: on a fresh install the warm-up compiles the kernels before the viewer starts)
+        url = out.wait_for(r"^viewer: (http://\S+)", 120).group(1)
         servers = _children(proc.pid)
         assert servers, "no meshcat server subprocess"
         browser = DevToolsBrowser()
