@@ -1,6 +1,7 @@
 """``warm_up`` readies every compiled kernel the servo's step calls: after it, in a fresh process
 (a kernel's compiled types are per process), other robots, marker counts, rates, backends, lost
-markers and modes compile nothing more, so no compile can stall a loop that warmed up."""
+markers and modes compile nothing more, so no compile can stall a loop that warmed up. (The QP
+backends are OSQP and daqp, which the test extra installs; ProxQP comes with the bench one.)"""
 
 from __future__ import annotations
 
@@ -55,7 +56,7 @@ _PROBE = textwrap.dedent("""
         for markers in (4, 64):
             run(robot, markers, "phase", "continuous", 2.0, 10.0, "daqp")
     run("ur5", 16, "phase", "stop_and_go", 0.3, 12.0, "osqp")
-    run("panda", 16, "on_ellipse", "continuous", 1.0, 9.0, "proxqp")
+    run("panda", 16, "on_ellipse", "continuous", 1.0, 9.0, "osqp")
     run("ur5", 4, "classic", "continuous", 0.0, 3.0, "osqp")
     after = types()
     print(json.dumps({"kernels": len(kernels), "warmed": sum(map(len, before.values())),
@@ -66,7 +67,8 @@ _PROBE = textwrap.dedent("""
 
 def test_warm_up_leaves_nothing_to_compile() -> None:
     out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
-                         check=True, timeout=900)
+                         timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
     assert report["kernels"] >= 25 and report["warmed"] >= 25  # the probe found the kernels
     assert report["new"] == {}, f"compiled after warm_up: {report['new']}"
