@@ -201,9 +201,11 @@ class PhaseLaw(TrajectoryLaw):
         assert fit is not None
         v = est.valid
         every = np.count_nonzero(v) == v.shape[0]  # the common case: no gathers
-        s_star = inp.desired if every else inp.desired[v]
-        params = fit.params if every else fit.params[v]
-        params.flags.writeable = False  # (as the fit's own: one type, one compiled task kernel)
+        if every:
+            s_star, params = inp.desired, fit.params
+        else:  # (read-only as the fit's own are: one type, one compiled task kernel)
+            s_star, params = inp.desired[v], fit.params[v]
+            params.flags.writeable = False
         start = None if est.refitted else self._tau
         # (the fit's arrays and the input's: phase_task's conversions skipped, not its check)
         if s_star.shape != (params.shape[0], 2):
