@@ -114,6 +114,17 @@ def interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, 
         posture_gain: k_p [1/s].
         q_home, q: (n,) home and current joint positions [rad].
     """
+    check_cost_shapes(L, Jc, e, q_home, q)
+    n = Jc.shape[1]
+    H, g = np.empty((n, n)), np.empty(n)
+    interaction_cost_into(L, Jc, e, float(gain), float(damping), float(posture_weight),
+                          float(posture_gain), q_home, q, H, g)
+    return H, g
+
+
+def check_cost_shapes(L: FloatArray, Jc: FloatArray, e: FloatArray, q_home: FloatArray,
+                      q: FloatArray) -> None:
+    """ValueError naming the array of :func:`interaction_cost` of the wrong shape."""
     if not (L.ndim == 2 and Jc.ndim == 2 and L.shape[1] == 6 and Jc.shape[0] == 6
             and e.shape == L.shape[:1] and q_home.shape == q.shape == Jc.shape[1:]):
         # (one test on the way, five that name the culprit when it fails: 3 µs a tick)
@@ -123,19 +134,19 @@ def interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, 
         check_shape(e, (m,), "e")
         check_shape(q_home, (n,), "q_home")
         check_shape(q, (n,), "q")
-    n = Jc.shape[1]
-    H, g = np.empty((n, n)), np.empty(n)
-    _interaction_cost(L, Jc, e, float(gain), float(damping), float(posture_weight),
-                      float(posture_gain), q_home, q, H, g)
-    return H, g
 
 
 @numba.njit(cache=True)
-def _interaction_cost(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float, damping: float,
-                      posture_weight: float, posture_gain: float, q_home: FloatArray,
-                      q: FloatArray, H: FloatArray, g: FloatArray) -> None:
+def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float,
+                          damping: float, posture_weight: float, posture_gain: float,
+                          q_home: FloatArray, q: FloatArray, H: FloatArray, g: FloatArray
+                          ) -> None:
+    """:func:`interaction_cost` into ``H`` (n, n) and ``g`` (n,), compiled; shapes unchecked
+    (:func:`check_cost_shapes`)."""
     J = L @ Jc
-    _cost(J, e, gain, damping, posture_weight, posture_gain * (q_home - q), _nullspace(J), H, g)
+    JtJ = J.T @ J  # (once: the null space's and the cost's)
+    _gram_cost(JtJ, J.T @ e, gain, damping, posture_weight, posture_gain * (q_home - q),
+               _gram_nullspace(JtJ), H, g)
 
 
 def nullspace(J: ArrayLike) -> FloatArray:
@@ -148,15 +159,22 @@ def nullspace(J: ArrayLike) -> FloatArray:
 
 @numba.njit(cache=True)
 def _nullspace(J: FloatArray) -> FloatArray:
-    """Orthonormal basis (r, n) of the null space of J (m, n), compiled.
+    """Orthonormal basis (r, n) of the null space of J (m, n), compiled (see
+    :func:`_gram_nullspace`)."""
+    return _gram_nullspace(J.T @ J)
+
+
+@numba.njit(cache=True)
+def _gram_nullspace(JtJ: FloatArray) -> FloatArray:
+    """Orthonormal basis (r, n) of the null space of J (m, n) from ``JᵀJ`` (n, n), compiled.
 
     The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
     ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max,
     well above the eigenvalues' round-off (~1e-16 σ²_max)."""
-    n = J.shape[1]
+    n = JtJ.shape[0]
     if n == 0:
         return np.empty((0, 0))
-    lam, V = np.linalg.eigh(J.T @ J)
+    lam, V = np.linalg.eigh(JtJ)
     tol = 1e-12 * max(lam[-1], 1e-24)
     null = 0
     for i in range(n):
@@ -170,8 +188,16 @@ def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_wei
           qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
     (ten small numpy calls before)."""
-    H[:] = J.T @ J
-    g[:] = gain * (J.T @ e)
+    _gram_cost(J.T @ J, J.T @ e, gain, damping, posture_weight, qdot_posture, N, H, g)
+
+
+@numba.njit(cache=True)
+def _gram_cost(JtJ: FloatArray, Jte: FloatArray, gain: float, damping: float,
+               posture_weight: float, qdot_posture: FloatArray, N: FloatArray, H: FloatArray,
+               g: FloatArray) -> None:
+    """:func:`_cost` from ``JᵀJ`` (n, n) and ``Jᵀe`` (n,)."""
+    H[:] = JtJ
+    g[:] = gain * Jte
     for i in range(H.shape[0]):
         H[i, i] += damping
     if posture_weight > 0 and N.shape[0] > 0:

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armservo._frozen import frozen
-from armservo._linalg import numpy_sum, spd_solve
+from armservo._linalg import DPOSV, numpy_sum, posv
 from armservo._validate import all_finite, as_points, as_vector, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
@@ -34,7 +34,7 @@ from armservo.gain import AdaptiveGain
 from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, keeps_traces, make_law
 from armservo.laws.trajectory import TrajectoryLaw
 from armservo.limits import JointLimits, VelocityBounds
-from armservo.qp import QPSolver, QPStatus, interaction_cost
+from armservo.qp import QPSolver, QPStatus, check_cost_shapes, interaction_cost_into
 
 FloatArray = NDArray[np.float64]
 
@@ -335,18 +335,14 @@ class VisualServo:
             return self._finish(t, q_arr, bounds.rest_command(), ServoStatus.HOLD, law,
                                 n_visible, Jc=Jc)
         gain = self.gain(law.error) if isinstance(self.gain, AdaptiveGain) else self.gain
-        H, g = interaction_cost(law.L, Jc, law.error, gain, self.damping, self.posture_weight,
-                                self.posture_gain, self.arm.q_home, q_arr)
-        # The speed the task asks for is that of the unconstrained minimiser (the QP's answer
-        # when no bound is active): an acceleration-bounded answer would hide it.
-        free = spd_solve(H, -g) if self._capped else None
-        scale = 1.0 if free is None else _speed_scale(Jc, free, *self._caps)
-        if free is not None and scale < 1.0:
-            # Slow the task (and the posture pull with it) rather than clip the command: the
-            # same image-space direction, at a speed the compensation can follow, solved
-            # within the joint bounds. Scaling g scales the minimiser exactly.
-            g, free = scale * g, scale * free
-        res = self.qp.solve(H, g, bounds, unconstrained=free)
+        L, e, q_home = law.L, law.error, self.arm.q_home
+        check_cost_shapes(L, Jc, e, q_home, q_arr)
+        n = q_home.shape[0]
+        H, g, free = np.empty((n, n)), np.empty(n), np.empty(n)
+        solved, scale = _cost_and_minimiser(L, Jc, e, float(gain), self.damping,
+                                            self.posture_weight, self.posture_gain, q_home,
+                                            q_arr, self._capped, *self._caps, DPOSV, H, g, free)
+        res = self.qp.solve(H, g, bounds, unconstrained=free if solved else None)
         if res.status is not QPStatus.SOLVED:
             return self._finish(t, q_arr, res.qdot, ServoStatus.QP_FAILED, law, n_visible,
                                 res.detail, Jc=Jc, speed_scale=scale)
@@ -414,9 +410,31 @@ def _clean(p: FloatArray, mx: float, my: float, reach_x: float, reach_y: float, 
 
 
 @numba.njit(cache=True)
-def _speed_scale(Jc: FloatArray, qdot: FloatArray, speed_cap: float, rate_cap: float) -> float:
-    """:func:`_twist_scale` of the camera twist ``Jc q̇``; compiled."""
-    return _twist_scale(Jc @ qdot, speed_cap, rate_cap)
+def _cost_and_minimiser(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float,
+                        damping: float, posture_weight: float, posture_gain: float,
+                        q_home: FloatArray, q: FloatArray, capped: bool, speed_cap: float,
+                        rate_cap: float, dposv: int, H: FloatArray, g: FloatArray,
+                        free: FloatArray) -> tuple[bool, float]:
+    """The QP's cost ``H, g`` (:func:`~armservo.qp.interaction_cost`) and its unconstrained
+    minimiser ``free = -H⁻¹g`` into ``H, g, free``, slowed to the camera speed caps [m/s, rad/s]
+    when ``capped``: returns whether H could be factorised (else ``free`` is meaningless) and
+    the fraction of λ kept (1: not slowed). Compiled in one call (five before)."""
+    interaction_cost_into(L, Jc, e, gain, damping, posture_weight, posture_gain, q_home, q,
+                          H, g)
+    if not posv(H, -g, free, dposv):
+        return False, 1.0
+    scale = 1.0
+    if capped:
+        # The speed the task asks for is that of the unconstrained minimiser (the QP's answer
+        # when no bound is active): an acceleration-bounded answer would hide it.
+        scale = _twist_scale(Jc @ free, speed_cap, rate_cap)
+        if scale < 1.0:
+            # Slow the task (and the posture pull with it) rather than clip the command: the
+            # same image-space direction, at a speed the compensation can follow, solved
+            # within the joint bounds. Scaling g scales the minimiser exactly.
+            g *= scale
+            free *= scale
+    return True, scale
 
 
 @numba.njit(cache=True)

@@ -326,12 +326,33 @@ def _pose_gap(R0: FloatArray, p0: FloatArray, R: FloatArray, p: FloatArray, dept
 
 
 @numba.njit(cache=True)
-def _view(M: FloatArray, R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
-          xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_], H: FloatArray
-          ) -> tuple[int, float]:
-    """World orbits ``M`` (k, 3, 3) seen from the camera (R, p) into ``H``
-    (:func:`~armservo.orbits.orbits_in_camera`), and how they explain the frame ``xy`` at
-    phase φ, as :func:`_misses`; compiled in one call."""
+def _carry_view(M: FloatArray, R0: FloatArray, p0: FloatArray, depth: float, radius: float,
+                R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
+                xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_],
+                H: FloatArray) -> tuple[bool, int, float]:
+    """A carried fit's world orbits ``M`` (k, 3, 3), made from the camera (R0, p0) with the
+    depth estimate ``depth`` [m]: whether the camera (R, p) is within ``radius`` [m] of it
+    (:func:`_pose_gap`), and if so the orbits seen from it into ``H``
+    (:func:`~armservo.orbits.orbits_in_camera`) and how they explain the frame ``xy`` at phase
+    φ (``c, s = cos φ, sin φ``), as :func:`_misses`; compiled in one call."""
+    if _pose_gap(R0, p0, R, p, depth) > radius:
+        return False, 0, 0.0
+    in_camera(M, R, p, H)
+    n, sq = _misses(H, projective, c, s, xy, fitted, trusted)
+    return True, n, sq
+
+
+@numba.njit(cache=True)
+def _fold_view(A: FloatArray, rhs: FloatArray, prior: FloatArray, prior_weight: float,
+               R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
+               xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_],
+               H: FloatArray) -> tuple[int, float]:
+    """The world orbits that explain the rays of the sums ``A, rhs``
+    (:func:`~armservo.orbits.orbits_from_rays`, held towards ``prior`` (k, 3, 3)) seen from the
+    camera (R, p) into ``H``, and how they explain the frame ``xy`` at phase φ, as
+    :func:`_misses`; compiled in one call."""
+    M = np.empty_like(prior)
+    solve_orbits(A, rhs, prior, prior_weight, M)
     in_camera(M, R, p, H)
     return _misses(H, projective, c, s, xy, fitted, trusted)
 
@@ -844,28 +865,20 @@ class TraceEstimator:
         # ω is estimated on a long window (several passes of each marker pin down the period,
         # even for markers seen half a turn only), the trajectories on a short one (less
         # compensation error while the camera moves). Before ω is known, use all the history.
-        last = self._frames_for(self._omega, self.omega_window_revolutions) if self._omega else None
         fresh = self.buffer.newest_seen()
         self._since_local += 1
         carried, self._carried = self._carried, None  # kept only by a trusted refit
+        if self._omega and fresh and carried is not None and self._since_local < self.local_every:
+            self._carried = carried
+            est_c = self._carried_estimate(carried, camera_pose)
+            if est_c is not None:
+                return est_c
+            self._carried = None  # refit below; a trusted refit makes a new one
+        last = self._frames_for(self._omega, self.omega_window_revolutions) if self._omega else None
         xy: FloatArray | None
         if self._omega and (not fresh or self._since_local < self.local_every):
             # (a frame seeing nothing refits: the window's samples then age out, and with
             # them the trust in the traces, as they must when the markers are gone for good)
-            if carried is not None and fresh:
-                self._carried = carried
-                R, p = np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation)
-                if self._near(carried, R, p):
-                    est_c, n, miss = self._carry(R, p)
-                    if self._explains(n, miss):
-                        self._folding = False
-                        return est_c
-                if self.fold:
-                    folded = self._fold(R, p)
-                    if folded is not None and self._explains(folded[1], folded[2]):
-                        self._folding = True
-                        return folded[0]
-                self._carried = None  # refit below; a trusted refit makes a new one
             # ω of a rigid body is constant: between updates (and when nothing new was seen)
             # keep it and only refit the trajectories. The long window is only needed by the
             # ω search: here its times alone give n_frames and span.
@@ -1002,15 +1015,9 @@ class TraceEstimator:
         self.depth_scale = scale
         return t, fit, depth * factor
 
-    def _near(self, carried: _Carried, R: FloatArray, p: FloatArray) -> bool:
-        """True if the camera (rotation R, position p [m]) is within ``carry_radius`` of where
-        the carried fit was made."""
-        return _pose_gap(carried.rotation, carried.position, R, p, carried.depth) \
-            <= self.carry_radius
-
     def _explains(self, n: int, miss: float) -> bool:
         """True if a carried estimate explains the newest frame, from its miss of it (``n``,
-        ``miss``: :meth:`_miss`, or what :meth:`_seen_from` returns): its fit covers every marker
+        ``miss``: :meth:`_miss`, or what the carry or fold found): its fit covers every marker
         seen now (a marker that came into view may be trusted by a refit), and its prediction
         at the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
         trusted markers seen, or within the carried refit's own miss of its newest frame where
@@ -1042,50 +1049,51 @@ class TraceEstimator:
         phase = fit.omega * (t - fit.t_ref)
         return xy, math.cos(phase), math.sin(phase)
 
-    def _carry(self, R: FloatArray, p: FloatArray) -> tuple[TraceEstimate, int, float]:
-        """The last trusted fit seen from the camera (rotation R, position p [m]; see
-        ``carry``), and its miss of the newest frame (:meth:`_seen_from`)."""
-        assert self._carried is not None
-        est = self._carried.estimate
-        return self._seen_from(self._carried.orbits, R, p, est.n_frames, est.span_s)
-
-    def _fold(self, R: FloatArray, p: FloatArray) -> tuple[TraceEstimate, int, float] | None:
-        """The carried fit with the frames since folded in (see ``fold``), seen from the camera
-        (rotation R, position p [m]), and its miss of the newest frame (:meth:`_seen_from`);
-        None when its window is no longer in the buffer."""
-        carried = self._carried
-        assert carried is not None
+    def _carried_estimate(self, carried: _Carried, camera_pose: pin.SE3) -> TraceEstimate | None:
+        """The carried fit seen from the camera (see ``carry``), or else with the frames since
+        folded in (see ``fold``), if it explains the newest frame (:meth:`_explains`); None if
+        neither does (or the carried fit's window is no longer in the buffer)."""
         est = carried.estimate
-        assert est.fit is not None
+        f = est.fit
+        assert f is not None
+        R, p = np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation)
+        xy, c, s = self._newest_at(f)
+        projective = f.model == "projective"
+        H = np.empty(carried.orbits.shape)
+        near, n, sq = _carry_view(carried.orbits, carried.rotation, carried.position,
+                                  carried.depth, self.carry_radius, R, p, projective, c, s, xy,
+                                  f.valid, est.valid, H)
+        if near and self._explains(n, _rms(n, sq)):
+            self._folding = False
+            return self._seen(est, H, est.n_frames, est.span_s, folded=False)
+        if not self.fold:
+            return None
         frames = est.n_frames + self._pushes - carried.pushes  # its window, and every frame since
         if frames > len(self.buffer):
             return None
         sums = self._update_sums(frames)
-        M = np.empty_like(carried.orbits)  # (orbits_from_rays on the estimator's own arrays)
-        solve_orbits(sums.A, sums.c, carried.orbits, self.fold_prior, M)
-        span = self.buffer.newest()[0] - (est.fit.t_ref - est.span_s)
-        return self._seen_from(M, R, p, frames, span, folded=True)
+        n, sq = _fold_view(sums.A, sums.c, carried.orbits, self.fold_prior, R, p, projective, c, s,
+                           xy, f.valid, est.valid, H)
+        if not self._explains(n, _rms(n, sq)):
+            return None
+        self._folding = True
+        span = self.buffer.newest()[0] - (f.t_ref - est.span_s)
+        return self._seen(est, H, frames, span, folded=True)
 
-    def _seen_from(self, orbits: FloatArray, R: FloatArray, p: FloatArray, n_frames: int,
-                   span_s: float, folded: bool = False) -> tuple[TraceEstimate, int, float]:
-        """The carried estimate with its fit replaced by the world ``orbits`` seen from the
-        camera (rotation R, position p [m]; the carried fit's rate, phase origin, residuals and
-        trust), and how that fit predicts the newest frame, as :meth:`_miss` (one compiled
-        call for both)."""
-        assert self._carried is not None
-        est = self._carried.estimate
+    @staticmethod
+    def _seen(est: TraceEstimate, H: FloatArray, n_frames: int, span_s: float, folded: bool
+              ) -> TraceEstimate:
+        """The carried estimate ``est`` with its fit's parameters replaced by ``H`` (k, 3, 3),
+        the projective fit of its world orbits seen from the camera (the carried fit's rate,
+        phase origin, residuals and trust)."""
         f = est.fit
         assert f is not None
-        xy, c, s = self._newest_at(f)
-        H = np.empty(orbits.shape)
-        n, sq = _view(orbits, R, p, f.model == "projective", c, s, xy, f.valid, est.valid, H)
         H.flags.writeable = False  # like every fit's arrays
         # (the constructors directly: dataclasses.replace costs as much as the carry itself)
         fit = TrajectoryFit(f.model, f.omega, f.t_ref, H, f.residual, f.n_samples, f.coverage,
                             f.status, f.valid)
-        return (TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
-                              refitted=False, folded=folded),
-                n, _rms(n, sq))
+        return TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
+                             refitted=False, folded=folded)
 
     def _update_sums(self, frames: int) -> _RaySums:
         """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the

@@ -15,11 +15,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 import armservo.servo as servo_mod
-from armservo._linalg import numpy_sum
+from armservo._linalg import DPOSV, numpy_sum, spd_solve
 from armservo._validate import all_finite
 from armservo.limits import within_bounds
+from armservo.qp import interaction_cost
 from armservo.traces import _pose_gap
 
 FloatArray = NDArray[np.float64]
@@ -106,15 +108,63 @@ def test_image_outputs_of_a_law_with_wrong_shapes_raise() -> None:
         servo_mod._image_outputs(np.zeros((4, 2)), np.zeros((5, 2)), *_camera_box[4:], out)
 
 
-def test_speed_scale_is_that_of_the_camera_twist() -> None:
+@pytest.mark.parametrize("capped", [False, True])
+def test_cost_and_minimiser_is_the_cost_its_solve_and_the_speed_scale(capped: bool) -> None:
+    """One call for interaction_cost, -H⁻¹g and the camera speed caps: the same bits as the
+    separate calls, the minimiser and g slowed by the scale of the twist it asks for."""
     rng = np.random.default_rng(3)
-    Jc, qdot = rng.normal(size=(6, 7)), rng.normal(size=7)
-    twist = Jc @ qdot
+    L, Jc, e = rng.normal(size=(10, 6)), rng.normal(size=(6, 7)), rng.normal(size=10)
+    q_home, q = rng.normal(size=7), rng.normal(size=7)
+    H0, g0 = interaction_cost(L, Jc, e, 1.5, 1e-6, 1.0, 0.7, q_home, q)
+    free0 = spd_solve(H0, -g0)
+    assert free0 is not None
+    twist = Jc @ free0
     v, w = np.linalg.norm(twist[:3]), np.linalg.norm(twist[3:])
-    assert servo_mod._speed_scale(Jc, qdot, 0.5 * v, math.inf) == pytest.approx(0.5)
-    assert servo_mod._speed_scale(Jc, qdot, math.inf, 0.25 * w) == pytest.approx(0.25)
-    assert servo_mod._speed_scale(Jc, qdot, 2 * v, 2 * w) == 1.0
-    assert servo_mod._speed_scale(Jc, qdot, math.inf, math.inf) == 1.0
+    for caps, want in [((0.5 * v, math.inf), 0.5), ((math.inf, 0.25 * w), 0.25),
+                       ((0.5 * v, 0.25 * w), 0.25), ((2 * v, 2 * w), 1.0)]:
+        H, g, free = np.empty((7, 7)), np.empty(7), np.empty(7)
+        solved, scale = servo_mod._cost_and_minimiser(L, Jc, e, 1.5, 1e-6, 1.0, 0.7, q_home, q,
+                                                      capped, *caps, DPOSV, H, g, free)
+        assert solved
+        np.testing.assert_array_equal(H, H0)
+        if not capped or want == 1.0:
+            assert scale == 1.0
+            np.testing.assert_array_equal(g, g0)
+            np.testing.assert_array_equal(free, free0)
+        else:
+            assert scale == pytest.approx(want)
+            np.testing.assert_array_equal(g, scale * g0)
+            np.testing.assert_array_equal(free, scale * free0)
+    # not positive definite (no task, no damping): no minimiser (the QP's backend decides)
+    H, g, free = np.empty((7, 7)), np.empty(7), np.empty(7)
+    solved, scale = servo_mod._cost_and_minimiser(0 * L, Jc, e, 1.5, 0.0, 0.0, 0.7, q_home, q,
+                                                  capped, 1.0, 1.0, DPOSV, H, g, free)
+    assert not solved and scale == 1.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 9), st.integers(1, 30), st.integers(0, 2**32 - 1),
+       st.sampled_from([0.0, 1e-12, 1e-6, 1.0]), st.sampled_from(["spd", "skew", "nan", "neg"]))
+def test_spd_solve_is_scipys_dposv_bit_for_bit(n: int, m: int, seed: int, ridge: float,
+                                               kind: str) -> None:
+    """The compiled Cholesky solve hands LAPACK what scipy.linalg.lapack.dposv does: the same
+    bits, and the same verdict on matrices that are not positive definite (or not even
+    symmetric: dposv reads the lower triangle)."""
+    rng = np.random.default_rng(seed)
+    J = rng.normal(size=(m, n))
+    A = J.T @ J + ridge * np.eye(n)
+    if kind == "skew":
+        A[0, -1] += 1e-3
+    elif kind == "nan":
+        A[rng.integers(n), rng.integers(n)] = np.nan
+    elif kind == "neg":
+        A[-1, -1] = -1.0
+    b = rng.normal(size=n)
+    _, want, info = lapack.dposv(A, b, lower=1)
+    x = spd_solve(A, b)
+    assert (x is None) == (info != 0)
+    if x is not None:
+        np.testing.assert_array_equal(x, want)
 
 
 def test_pose_gap_known_answers() -> None:
