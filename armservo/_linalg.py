@@ -50,8 +50,8 @@ def posv(A: FloatArray, b: FloatArray, x: FloatArray, dposv: int) -> bool:
     ints = np.array([n, 1, 0], dtype=np.int32)  # n = lda = ldb, nrhs, info
     uplo = np.array([76], dtype=np.uint8)  # "L"
     at = ints.ctypes.data
-    _call_with_8_pointers(dposv, uplo.ctypes.data, at, at + 4, a.ctypes.data, at,
-                          x.ctypes.data, at, at + 8)
+    _call_with_8_pointers(dposv, uplo.ctypes.data, at, at + 4,  # type: ignore[call-arg]
+                          a.ctypes.data, at, x.ctypes.data, at, at + 8)
     return ints[2] == 0
 
 

@@ -233,8 +233,9 @@ class VisualServo:
         self.max_camera_rate = None if max_camera_rate is None \
             else positive(max_camera_rate, "max_camera_rate")
         self._capped = self.max_camera_speed is not None or self.max_camera_rate is not None
-        self._caps = tuple(math.inf if c is None else c
-                           for c in (self.max_camera_speed, self.max_camera_rate))
+        self._caps: tuple[float, float] = (
+            math.inf if self.max_camera_speed is None else self.max_camera_speed,
+            math.inf if self.max_camera_rate is None else self.max_camera_rate)
         # What the compiled pixel kernels take (Camera.to_normalized / to_pixels without
         # re-validating arrays this class has already checked): the image's middle and how far
         # from it a pixel is absurd (twice the image size) [px], then the intrinsics.
