@@ -8,8 +8,9 @@ the traces carry their fit between ω updates while it explains the images
 (``TraceEstimator(carry=True)``), which they can do as it is where the camera barely moves (the
 goal), and otherwise with the frames since folded into its orbits (``fold=True``);
 ``BenchCase.carry=False`` (``armservo bench --no-carry``) refits every frame. The full step is
-timed as it runs; its stages (camera kinematics, ego-motion compensation, the ω search, the
-trajectory fits, the fold, the error law, and the QP cost and solve) on a replay of the same
+timed as it runs; its stages (camera kinematics, the carried frame's one compiled call,
+ego-motion compensation, the ω search, the trajectory fits, the folds outside that call, the
+error law, and the QP cost and solve) on a replay of the same
 frames, through timing wrappers installed only for that (see :func:`run_case`). Reports median
 / p90 / p99 [ms].
 
@@ -54,8 +55,8 @@ from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solver
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
 
-STAGES = ("kinematics", "compensation", "omega_search", "trajectory_fit", "fold", "error_law",
-          "qp_cost", "qp_solve")
+STAGES = ("kinematics", "carry", "compensation", "omega_search", "trajectory_fit", "fold",
+          "error_law", "qp_cost", "qp_solve")
 #: Backends benchmarked by default, those installed (osqp always is).
 DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
 #: Timing regimes: ``approach`` from the first tick the servo acts (traces trusted) until the
@@ -266,11 +267,13 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
         (traces_mod.TraceBuffer, "compensated", "compensation"),
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
+        (traces_mod, "_carry_frame", "carry"),
         (traces_mod, "ray_sums", "fold"),
         (traces_mod, "accumulate_ray_sums", "fold"),
         (traces_mod, "solve_orbits", "fold"),
-        (phase_mod, "_phase_task", "error_law"),
-        (servo_mod, "interaction_cost", "qp_cost"),
+        (phase_mod, "_grid_start", "error_law"),
+        (phase_mod, "_trusted_task", "error_law"),
+        (servo_mod, "_cost_and_minimiser", "qp_cost"),
         (QPSolver, "solve", "qp_solve"),
     ]
     saved = []
@@ -630,8 +633,10 @@ def format_table(results: Sequence[BenchResult]) -> str:
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
             "columns are means per tick (the ω search and the refits run every few ticks when "
-            "the fit is carried: amortised); regime: approach (timed from the first tick the "
-            "servo acts until the view is held: the arm converging) or goal (timed once the "
+            "the fit is carried: amortised; carry: the one compiled call of a frame for the "
+            "carried fit, its push, carry or fold; fold: folds outside it); regime: approach "
+            "(timed from the first tick the servo acts until the view is held: the arm "
+            "converging) or goal (timed once the "
             "desired view is held); carried: ticks whose fit was carried, not refitted, out "
             "of the ticks timed; folded: those of them with the frames since folded into the "
             "carried orbits; QP backend: solves with active bounds, sent to "

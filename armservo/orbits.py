@@ -133,7 +133,18 @@ def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: Floa
     check_shape(A, (k, 9, 9), "A")
     check_shape(c, (k, 3, 3), "c")
     accumulate_ray_sums(A, c, rays, np.ascontiguousarray(positions, dtype=float),
-                        np.cos(phases), np.sin(phases))
+                        *cos_sin(np.asarray(phases, dtype=float)))
+
+
+@numba.njit(cache=True)
+def cos_sin(phases: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``cos φ, sin φ`` of phases (n,) [rad] by ``math``: compiled code's own (numpy's ufuncs
+    may take SIMD routines, whose last bit can differ), the same bits wherever the sums of
+    :func:`accumulate_ray_sums` are added to."""
+    c, s = np.empty(phases.shape[0]), np.empty(phases.shape[0])
+    for j in range(phases.shape[0]):
+        c[j], s[j] = math.cos(phases[j]), math.sin(phases[j])
+    return c, s
 
 
 @numba.njit(cache=True)

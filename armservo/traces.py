@@ -36,6 +36,7 @@ from armservo.fits import (
 )
 from armservo.orbits import (
     accumulate_ray_sums,
+    cos_sin,
     in_camera,
     ray_sums,
     reference_depths,
@@ -128,14 +129,19 @@ class TraceBuffer:
 
     def push(self, t: float, xy: FloatArray, camera_pose: pin.SE3) -> None:
         """Store one frame: time [s], (k, 2) normalised points (NaN rows unseen), world <- camera."""
-        i = self._head
         xy = np.asarray(xy, dtype=float)
         if xy.shape != (self.k, 2):
             raise ValueError(f"xy must have shape ({self.k}, 2), got {xy.shape}")
-        self._newest_seen = _store(self._t, self._xy, self._ray, self._p, i, self.capacity,
-                                   float(t), xy, np.asarray(camera_pose.rotation),
-                                   np.asarray(camera_pose.translation))
-        self._head = (i + 1) % self.capacity
+        self._advance(_store(self._t, self._xy, self._ray, self._p, self._head, self.capacity,
+                             float(t), xy, np.asarray(camera_pose.rotation),
+                             np.asarray(camera_pose.translation)))
+
+    def _advance(self, seen: bool) -> None:
+        """Make the frame written at the head slots (:func:`_store`) the newest; ``seen``: whether
+        it saw a marker. (Until then the frame may be written there again: a push not
+        advanced is undone by the next.)"""
+        self._newest_seen = seen
+        self._head = (self._head + 1) % self.capacity
         self._n = min(self._n + 1, self.capacity)
 
     def _slice(self, last: int | None) -> slice:
@@ -357,6 +363,58 @@ def _fold_view(A: FloatArray, rhs: FloatArray, prior: FloatArray, prior_weight: 
     return _misses(H, projective, c, s, xy, fitted, trusted)
 
 
+#: :func:`_carry_frame`'s verdicts: the frame is not for the carried fit (nothing changed but
+#: the frame written at the buffer's head slots); the carried fit explains it; the fold does; the
+#: fold does not (its sums now hold the frames up to this one).
+_NOT_CARRIED, _CARRIED, _FOLDED, _FOLD_REFUSED = range(4)
+
+
+@numba.njit(cache=True)
+def _carry_frame(t: float, xy: FloatArray, R: FloatArray, p: FloatArray, times: FloatArray,
+                 xys: FloatArray, rays: FloatArray, positions: FloatArray, head: int,
+                 capacity: int, stored: int, M: FloatArray, R0: FloatArray, p0: FloatArray,
+                 depth: float, radius: float, judged: bool, bound: float, omega: float,
+                 t_ref: float, projective: bool, fitted: NDArray[np.bool_],
+                 trusted: NDArray[np.bool_], fold: bool, frames: int, A: FloatArray,
+                 rhs: FloatArray, summed: int, prior_weight: float, H: FloatArray) -> int:
+    """A frame for a carried fit, in one compiled call: written at the buffer's head slots
+    (:func:`_store`; ``stored`` frames once it is in), then judged as
+    :meth:`TraceEstimator._carried_estimate` judges it (the fit seen from the camera, else the
+    frames since folded in, into ``H``; ``judged``: ``carry_innovation`` is set, ``bound`` the
+    carried fit's); returns a verdict (:data:`_CARRIED`...). ``frames``: the carried fit's
+    window and every frame since; ``A, rhs``: their ray sums, over ``summed`` frames (-1: none
+    yet), to which the frames since are added."""
+    if not _store(times, xys, rays, positions, head, capacity, t, xy, R, p):
+        return _NOT_CARRIED  # (a frame seeing nothing refits)
+    phase = omega * (t - t_ref)
+    c, s = math.cos(phase), math.sin(phase)
+    near, n, sq = _carry_view(M, R0, p0, depth, radius, R, p, projective, c, s, xy, fitted,
+                              trusted, H)
+    if near and _explained(n, sq, judged, bound):
+        return _CARRIED
+    if not fold or frames > stored or summed < 0:
+        return _NOT_CARRIED
+    new = frames - summed
+    if new > 0:
+        end = (head + 1) % capacity + capacity  # (the newest frames, oldest first)
+        cos_ph, sin_ph = cos_sin(omega * (times[end - new:end] - t_ref))
+        accumulate_ray_sums(A, rhs, rays[:, end - new:end], positions[end - new:end], cos_ph,
+                            sin_ph)
+    n, sq = _fold_view(A, rhs, M, prior_weight, R, p, projective, c, s, xy, fitted, trusted, H)
+    return _FOLDED if _explained(n, sq, judged, bound) else _FOLD_REFUSED
+
+
+@numba.njit(cache=True)
+def _explained(n: int, sq: float, judged: bool, bound: float) -> bool:
+    """:meth:`TraceEstimator._explains` of ``n`` trusted markers missing by ``sq``
+    (:func:`_misses`), compiled."""
+    if n < 0:
+        return False
+    if not judged:
+        return True
+    return n > 0 and math.sqrt(sq / n) <= bound
+
+
 class TraceStatus(str, enum.Enum):
     """Whether the traces can be trusted this frame."""
 
@@ -419,6 +477,10 @@ class _RaySums:
     A: FloatArray
     c: FloatArray
     frames: int
+
+
+#: The ray sums of no marker: what :func:`_carry_frame` takes when there are none yet.
+_NO_SUMS = _RaySums(np.zeros((0, 9, 9)), np.zeros((0, 3, 3)), -1)
 
 
 class TraceEstimator:
@@ -804,6 +866,59 @@ class TraceEstimator:
         self._still = False
         return None
 
+    def push_and_estimate(self, t: float, xy: FloatArray, camera_pose: pin.SE3, depth: float
+                          ) -> TraceEstimate:
+        """:meth:`push` then :meth:`estimate`. A frame that the carried fit explains, or the
+        fold (see ``carry`` and ``fold``), which at the goal is nearly every frame, takes one
+        compiled call (the same estimate)."""
+        est = self._push_carried(t, xy, camera_pose)
+        if est is not None:
+            return est
+        self.push(t, xy, camera_pose)
+        return self.estimate(camera_pose, depth)
+
+    def _push_carried(self, t: float, xy: FloatArray, camera_pose: pin.SE3
+                      ) -> TraceEstimate | None:
+        """The frame pushed and the carried or folded estimate of :meth:`estimate`, if the frame
+        is one it would carry or fold, in one compiled call (:func:`_carry_frame`); else None,
+        the frame not pushed (the fold's sums may hold it: the fold that :meth:`estimate` then
+        tries adds nothing twice)."""
+        carried, buf = self._carried, self.buffer
+        if carried is None or not self._omega or self._still or self._pending is not None \
+                or self._since_local + 1 >= self.local_every \
+                or min(buf._n + 1, buf.capacity) < self.min_frames:
+            return None
+        xy = np.asarray(xy, dtype=float)
+        if xy.shape != (self.k, 2):
+            return None  # (push names the culprit)
+        est = carried.estimate
+        f = est.fit
+        assert f is not None
+        sums = self._sums
+        frames = est.n_frames + self._pushes + 1 - carried.pushes
+        H = np.empty(carried.orbits.shape)
+        verdict = _carry_frame(
+            float(t), xy, np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation),
+            buf._t, buf._xy, buf._ray, buf._p, buf._head, buf.capacity,
+            min(buf._n + 1, buf.capacity), carried.orbits, carried.rotation, carried.position,
+            carried.depth, self.carry_radius, self.carry_innovation is not None, carried.bound,
+            f.omega, f.t_ref, f.model == "projective", f.valid, est.valid, self.fold, frames,
+            _NO_SUMS.A if sums is None else sums.A, _NO_SUMS.c if sums is None else sums.c,
+            -1 if sums is None else sums.frames, self.fold_prior, H)
+        if verdict in (_FOLDED, _FOLD_REFUSED):
+            assert sums is not None
+            sums.frames = frames
+        if verdict not in (_CARRIED, _FOLDED):
+            return None
+        buf._advance(True)
+        self._pushes += 1
+        self._since_search = 0
+        self._since_local += 1
+        self._folding = verdict == _FOLDED
+        if verdict == _CARRIED:
+            return self._seen(est, H, est.n_frames, est.span_s, folded=False)
+        return self._seen(est, H, frames, float(t) - (f.t_ref - est.span_s), folded=True)
+
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         """Fit the traces as seen from ``camera_pose`` (the current camera); ``depth`` is Ẑ [m],
         which the compensation takes times :attr:`depth_scale` (see ``depth_search``).
@@ -1107,7 +1222,6 @@ class TraceEstimator:
         if self._sums is None:
             self._sums = _RaySums(*ray_sums(rays, positions, phases), frames)
         else:  # (the arrays are the estimator's own: added to in place)
-            accumulate_ray_sums(self._sums.A, self._sums.c, rays, positions, np.cos(phases),
-                                np.sin(phases))
+            accumulate_ray_sums(self._sums.A, self._sums.c, rays, positions, *cos_sin(phases))
             self._sums.frames = frames
         return self._sums

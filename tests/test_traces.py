@@ -785,3 +785,68 @@ def test_the_depth_search_leaves_the_depth_where_the_camera_did_not_move() -> No
         assert est.estimate(cam, 0.4).status in (TraceStatus.WAITING, TraceStatus.OK)
     assert est.depth_scale == 1.0
     assert TraceEstimator(3, FPS).depth_search and not TraceEstimator(3, FPS, compensate=False).depth_search
+
+
+def _same_estimates(a: traces_mod.TraceEstimate, b: traces_mod.TraceEstimate) -> None:
+    assert (a.status, a.omega, a.n_frames, a.span_s, a.refitted, a.folded) == \
+        (b.status, b.omega, b.n_frames, b.span_s, b.refitted, b.folded)
+    np.testing.assert_array_equal(a.valid, b.valid)
+    assert (a.fit is None) == (b.fit is None)
+    if a.fit is not None and b.fit is not None:
+        assert (a.fit.model, a.fit.omega, a.fit.t_ref) == (b.fit.model, b.fit.omega, b.fit.t_ref)
+        for x, y in ((a.fit.params, b.fit.params), (a.fit.residual, b.fit.residual),
+                     (a.fit.valid, b.fit.valid)):
+            np.testing.assert_array_equal(x, y)
+        assert not a.fit.params.flags.writeable
+
+
+@pytest.mark.parametrize("stream", ["sideways", "sideways_no_gate", "sideways_jumps", "blind",
+                                    "jumps", "appearing", "no_fold"])
+def test_push_and_estimate_is_push_then_estimate_bit_for_bit(
+        stream: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The carried frame's one compiled call (:meth:`TraceEstimator.push_and_estimate`) gives
+    the estimates push and estimate give, bit for bit, on streams that carry, fold, refuse
+    folds, go blind, jump off the carried fit and show a marker the fit does not have; and it
+    takes the frames it is meant for (each verdict seen)."""
+    verdicts: list[int] = []
+    kernel = traces_mod._carry_frame
+
+    def counting(*args: object) -> int:
+        verdicts.append(kernel(*args))
+        return verdicts[-1]
+
+    monkeypatch.setattr(traces_mod, "_carry_frame", counting)
+    rate = 0.8
+    t = np.arange(0, 11.0, 1 / FPS)
+    k = 4 if stream == "appearing" else 3
+    pts = circle_points(t, rate)
+    if k == 4:
+        pts = np.concatenate([pts, circle_points(t + 1.0, rate)[:, :1]], axis=1)
+    options: dict[str, object] = {"carry_innovation": None} if stream == "sideways_no_gate" \
+        else {"fold": False} if stream == "no_fold" else {}
+    one, two = (TraceEstimator(k, FPS, **options) for _ in range(2))  # type: ignore[arg-type]
+    rng = np.random.default_rng(7)
+    for i, ti in enumerate(t):
+        moving = stream in ("sideways", "sideways_no_gate", "sideways_jumps", "no_fold")
+        cam = pin.SE3(np.eye(3), np.array([0.2 * max(ti - 8.0, 0.0) if moving else 0.0,
+                                           0.01 * ti, 0.0]))
+        xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(k, 2))
+        if stream == "blind" and 9.05 <= ti < 9.5:
+            xy[:] = np.nan
+        if stream in ("jumps", "sideways_jumps") and ti >= 8.0 and i % 7 == 0:
+            xy = xy + 10.0 / 600.0
+        if stream == "appearing" and ti < 9.0:
+            xy[3] = np.nan
+        a = one.push_and_estimate(ti, xy, cam, 0.5)
+        two.push(ti, xy, cam)
+        _same_estimates(a, two.estimate(cam, 0.5))
+    np.testing.assert_array_equal(one.buffer.raw(), two.buffer.raw())
+    assert one._pushes == two._pushes and len(one.buffer) == len(two.buffer)
+    seen = set(verdicts)
+    assert traces_mod._CARRIED in seen
+    if stream in ("sideways", "sideways_no_gate", "sideways_jumps"):
+        assert traces_mod._FOLDED in seen
+    if stream == "sideways_jumps":  # a fold that does not explain its frame
+        assert traces_mod._FOLD_REFUSED in seen
+    if stream in ("jumps", "appearing", "no_fold"):
+        assert seen - {traces_mod._CARRIED}, seen  # frames it refused

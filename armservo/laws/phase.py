@@ -199,29 +199,54 @@ class PhaseLaw(TrajectoryLaw):
     def _task(self, inp: LawInput, est: TraceEstimate, info: dict[str, Any]) -> LawOutput:
         fit = est.fit
         assert fit is not None
-        v = est.valid
-        every = np.count_nonzero(v) == v.shape[0]  # the common case: no gathers
-        if every:
-            s_star, params = inp.desired, fit.params
-        else:  # (read-only as the fit's own are: one type, one compiled task kernel)
-            s_star, params = inp.desired[v], fit.params[v]
-            params.flags.writeable = False
-        start = None if est.refitted else self._tau
+        params, desired = fit.params, inp.desired
         # (the fit's arrays and the input's: phase_task's conversions skipped, not its check)
-        if s_star.shape != (params.shape[0], 2):
+        if desired.shape != (params.shape[0], 2):
             raise ValueError(f"desired must have shape ({params.shape[0]}, 2), got "
-                             f"{s_star.shape}")
-        inv_z = np.full(params.shape[0], 1.0 / float(inp.depth))
-        tau, x_hat, e, L = _phase_task(fit.model, params, s_star, inv_z, self.grid, start)
-        self._tau = tau
-        if every:
-            features, residual = x_hat, e.reshape(x_hat.shape)  # (e = x̂ - s*, row by row)
+                             f"{desired.shape}")
+        if est.refitted or self._tau is None:
+            trusted = params if bool(est.valid.all()) else params[est.valid]
+            start = _grid_start(fit.model, trusted, desired[est.valid], self.grid)
+            iterations = 4
         else:
-            features = np.full((inp.xy.shape[0], 2), np.nan)
-            features[v] = x_hat
-            residual = features - inp.desired
+            start, iterations = self._tau, 2
+        tau, e, L, features, residual = _trusted_task(
+            params, est.valid, fit.model == "projective", desired, start, iterations,
+            2 * np.pi / self.grid, 1.0 / float(inp.depth))
+        self._tau = tau
         info.update(tau=tau)
         # The desired view has the markers at depth Ẑ at phase τ*: the depth scale for the
         # next frame's ego-motion compensation.
         self._estimator().set_reference_phase(tau)
         return LawOutput(LawStatus.OK, e, L, features, residual, info)
+
+
+@numba.njit(cache=True)
+def _trusted_task(params: np.ndarray, trusted: np.ndarray, projective: bool, desired: np.ndarray,
+                  tau: float, iterations: int, step_max: float, inv_depth: float
+                  ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The phase task of the ``trusted`` (k,) markers of trajectories ``params`` (k, 3, 3) with
+    desired points ``desired`` (k, 2) at depth ``1/inv_depth`` [m], from τ = ``tau`` [rad]
+    (:func:`_task_loops`); compiled in one call with its gathers. Returns τ*, e (2m,), L
+    (2m, 6) and the features and residuals (k, 2) of the law's output (NaN rows for the
+    markers not trusted)."""
+    k = params.shape[0]
+    m = 0
+    for i in range(k):
+        m += trusted[i]
+    p, d = np.empty((m, params.shape[1], 3)), np.empty((m, 2))
+    j = 0
+    for i in range(k):
+        if trusted[i]:
+            p[j], d[j] = params[i], desired[i]
+            j += 1
+    x_hat, e, L = np.empty((m, 2)), np.empty(2 * m), np.empty((2 * m, 6))
+    tau = _task_loops(p, projective, d, tau, iterations, step_max, np.full(m, inv_depth), x_hat,
+                      e, L)
+    features = np.full((k, 2), np.nan)
+    j = 0
+    for i in range(k):
+        if trusted[i]:
+            features[i] = x_hat[j]
+            j += 1
+    return tau, e, L, features, features - desired

@@ -60,8 +60,7 @@ class TrajectoryLaw(ErrorLaw):
 
     def compute(self, inp: LawInput) -> LawOutput:
         tr = self._estimator()
-        tr.push(inp.t, inp.xy, inp.camera_pose)
-        est = tr.estimate(inp.camera_pose, inp.depth)
+        est = tr.push_and_estimate(inp.t, inp.xy, inp.camera_pose, inp.depth)
         k = inp.xy.shape[0]
         info: dict[str, Any] = {"omega": est.omega, "trace_status": est.status.value,
                                 "n_frames": est.n_frames, "window_s": est.span_s,
