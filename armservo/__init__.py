@@ -5,14 +5,17 @@ positions and pixels. The world simulation, targets, scenarios and metrics are e
 built on top of it.
 """
 
-from armservo.arm import Arm
-from armservo.camera import Camera
-from armservo.gain import AdaptiveGain
-from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, make_law
-from armservo.limits import JointLimits, VelocityBounds
-from armservo.qp import QPResult, QPSolver, QPStatus
-from armservo.robots import RobotConfigError, available_robots
-from armservo.servo import ServoOutput, ServoStatus, VisualServo
+from armservo._numba_cache import source_keyed_cache
+
+with source_keyed_cache():  # (every module with compiled kernels is imported from here)
+    from armservo.arm import Arm
+    from armservo.camera import Camera
+    from armservo.gain import AdaptiveGain
+    from armservo.laws import LAWS, ErrorLaw, LawInput, LawOutput, LawStatus, make_law
+    from armservo.limits import JointLimits, VelocityBounds
+    from armservo.qp import QPResult, QPSolver, QPStatus
+    from armservo.robots import RobotConfigError, available_robots
+    from armservo.servo import ServoOutput, ServoStatus, VisualServo
 
 __version__ = "0.1.0"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
@@ -90,3 +91,221 @@ def numpy_sum(a: FloatArray, n: int) -> float:
                 i += 1
         total += res
     return total
+
+
+@numba.njit(cache=True)
+def smallest_eigenvector(G: FloatArray) -> FloatArray:
+    """A unit eigenvector (n,) of the symmetric positive semi-definite G (n, n) for its smallest
+    eigenvalue, compiled.
+
+    Inverse iteration, ``v ← (G + σI)⁻¹ v`` by one Cholesky factorisation (σ = 1e-12 tr G keeps
+    it positive definite), which converges by the ratio of the two smallest eigenvalues per step:
+    the phase law's G has one weak direction (a ratio ~1e-4 at the goal), so a few steps, a
+    third of the time of LAPACK's eigh. Accepted once the residual ``‖Gv - ρv‖`` (ρ = vᵀGv)
+    is below 1e-13 tr G and ρ is no larger than G's smallest diagonal entry (an upper bound of
+    the smallest eigenvalue: a start orthogonal to the sought vector would converge to
+    another); otherwise, or if G is not finite, the eigenvector of :func:`symmetric_eigh`."""
+    n = G.shape[0]
+    trace, dmin = 0.0, np.inf
+    for i in range(n):
+        trace += G[i, i]
+        dmin = min(dmin, G[i, i])
+    if n > 1 and np.isfinite(trace) and trace > 0:
+        C = np.empty((n, n))  # lower Cholesky factor of G + σI
+        ok = True
+        for i in range(n):
+            for j in range(i + 1):
+                acc = G[i, j] + (1e-12 * trace if i == j else 0.0)
+                for k in range(j):
+                    acc -= C[i, k] * C[j, k]
+                if i == j:
+                    if not acc > 0.0:
+                        ok = False
+                        break
+                    C[i, i] = math.sqrt(acc)
+                else:
+                    C[i, j] = acc / C[j, j]
+            if not ok:
+                break
+        if ok:
+            v = np.empty(n)
+            for i in range(n):  # (no component of any eigenvector can be zero for every i)
+                v[i] = 1.0 + 0.1 * i
+            Gv = np.empty(n)
+            for _ in range(60):
+                for i in range(n):  # C y = v, then Cᵀ v = y
+                    acc = v[i]
+                    for k in range(i):
+                        acc -= C[i, k] * v[k]
+                    v[i] = acc / C[i, i]
+                for i in range(n - 1, -1, -1):
+                    acc = v[i]
+                    for k in range(i + 1, n):
+                        acc -= C[k, i] * v[k]
+                    v[i] = acc / C[i, i]
+                norm = 0.0
+                for i in range(n):
+                    norm += v[i] * v[i]
+                norm = math.sqrt(norm)
+                if not norm > 0.0 or not np.isfinite(norm):
+                    break
+                v /= norm
+                rho = 0.0
+                for i in range(n):
+                    acc = 0.0
+                    for k in range(n):
+                        acc += G[i, k] * v[k]
+                    Gv[i] = acc
+                    rho += acc * v[i]
+                res = 0.0
+                for i in range(n):
+                    res += (Gv[i] - rho * v[i]) ** 2
+                if math.sqrt(res) <= 1e-13 * trace:
+                    if rho <= dmin + 1e-13 * trace:
+                        return v
+                    break
+    return np.ascontiguousarray(symmetric_eigh(G)[1][:, 0])
+
+
+@numba.njit(cache=True)
+def symmetric_eigh(A: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``np.linalg.eigh`` of a small symmetric A (n, n): eigenvalues ascending (n,) and unit
+    eigenvectors in the columns of V (n, n), compiled.
+
+    Householder reduction to tridiagonal form, then the implicit QL iteration with Wilkinson
+    shifts (the EISPACK ``tred2`` / ``tql2`` pair, as in JAMA), here in plain loops: LAPACK's
+    ``syevd`` spent most of its time on calls and workspace at n = 6-7. Each eigenvalue is
+    found within 60 iterations (2-3 are usual); failing that, LAPACK's answer. A matrix with a
+    NaN or inf gives NaN throughout (LAPACK's would raise inside the kernel)."""
+    n = A.shape[0]
+    V = A.copy()
+    d, e = np.empty(n), np.zeros(n)
+    if n == 0:
+        return d, V
+    for v in A.flat:
+        if not np.isfinite(v):
+            d[:] = np.nan
+            V[:] = np.nan
+            return d, V
+    # Householder reduction to tridiagonal form, transformations accumulated in V
+    for j in range(n):
+        d[j] = V[n - 1, j]
+    for i in range(n - 1, 0, -1):
+        scale, h = 0.0, 0.0
+        for k in range(i):
+            scale += abs(d[k])
+        if scale == 0.0:
+            e[i] = d[i - 1]
+            for j in range(i):
+                d[j] = V[i - 1, j]
+                V[i, j] = 0.0
+                V[j, i] = 0.0
+        else:
+            for k in range(i):
+                d[k] /= scale
+                h += d[k] * d[k]
+            f = d[i - 1]
+            g = math.sqrt(h)
+            if f > 0:
+                g = -g
+            e[i] = scale * g
+            h -= f * g
+            d[i - 1] = f - g
+            for j in range(i):
+                e[j] = 0.0
+            for j in range(i):
+                f = d[j]
+                V[j, i] = f
+                g = e[j] + V[j, j] * f
+                for k in range(j + 1, i):
+                    g += V[k, j] * d[k]
+                    e[k] += V[k, j] * f
+                e[j] = g
+            f = 0.0
+            for j in range(i):
+                e[j] /= h
+                f += e[j] * d[j]
+            hh = f / (h + h)
+            for j in range(i):
+                e[j] -= hh * d[j]
+            for j in range(i):
+                f, g = d[j], e[j]
+                for k in range(j, i):
+                    V[k, j] -= f * e[k] + g * d[k]
+                d[j] = V[i - 1, j]
+                V[i, j] = 0.0
+        d[i] = h
+    for i in range(n - 1):
+        V[n - 1, i] = V[i, i]
+        V[i, i] = 1.0
+        h = d[i + 1]
+        if h != 0.0:
+            for k in range(i + 1):
+                d[k] = V[k, i + 1] / h
+            for j in range(i + 1):
+                g = 0.0
+                for k in range(i + 1):
+                    g += V[k, i + 1] * V[k, j]
+                for k in range(i + 1):
+                    V[k, j] -= g * d[k]
+        for k in range(i + 1):
+            V[k, i + 1] = 0.0
+    for j in range(n):
+        d[j] = V[n - 1, j]
+        V[n - 1, j] = 0.0
+    V[n - 1, n - 1] = 1.0
+    e[0] = 0.0
+    # implicit QL with shifts on the tridiagonal (d, e)
+    for i in range(1, n):
+        e[i - 1] = e[i]
+    e[n - 1] = 0.0
+    f, tst1, eps = 0.0, 0.0, 2.0 ** -52
+    for lo in range(n):
+        tst1 = max(tst1, abs(d[lo]) + abs(e[lo]))
+        m = lo
+        while m < n - 1 and abs(e[m]) > eps * tst1:
+            m += 1
+        if m > lo:
+            for _ in range(60):
+                g = d[lo]
+                p = (d[lo + 1] - g) / (2.0 * e[lo])
+                r = math.hypot(p, 1.0)
+                if p < 0:
+                    r = -r
+                d[lo] = e[lo] / (p + r)
+                d[lo + 1] = e[lo] * (p + r)
+                dl1 = d[lo + 1]
+                h = g - d[lo]
+                for i in range(lo + 2, n):
+                    d[i] -= h
+                f += h
+                p = d[m]
+                c = c2 = c3 = 1.0
+                el1 = e[lo + 1]
+                s = s2 = 0.0
+                for i in range(m - 1, lo - 1, -1):
+                    c3, c2, s2 = c2, c, s
+                    g = c * e[i]
+                    h = c * p
+                    r = math.hypot(p, e[i])
+                    e[i + 1] = s * r
+                    s = e[i] / r
+                    c = p / r
+                    p = c * d[i] - s * g
+                    d[i + 1] = h + s * (c * g + s * d[i])
+                    for k in range(n):
+                        h = V[k, i + 1]
+                        V[k, i + 1] = s * V[k, i] + c * h
+                        V[k, i] = c * V[k, i] - s * h
+                p = -s * s2 * c3 * el1 * e[lo] / dl1
+                e[lo] = s * p
+                d[lo] = c * p
+                if abs(e[lo]) <= eps * tst1:
+                    break
+            else:  # (no convergence: never seen)
+                w, W = np.linalg.eigh(A)
+                return w, np.ascontiguousarray(W)
+        d[lo] += f
+        e[lo] = 0.0
+    order = np.argsort(d)
+    return d[order], np.ascontiguousarray(V[:, order])

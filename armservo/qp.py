@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
 from armservo._frozen import frozen
-from armservo._linalg import spd_solve
+from armservo._linalg import spd_solve, symmetric_eigh
 from armservo._validate import all_finite, check_shape
 from armservo.limits import VelocityBounds, within_bounds
 
@@ -142,11 +142,36 @@ def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: fl
                           q_home: FloatArray, q: FloatArray, H: FloatArray, g: FloatArray
                           ) -> None:
     """:func:`interaction_cost` into ``H`` (n, n) and ``g`` (n,), compiled; shapes unchecked
-    (:func:`check_cost_shapes`)."""
-    J = L @ Jc
-    JtJ = J.T @ J  # (once: the null space's and the cost's)
-    _gram_cost(JtJ, J.T @ e, gain, damping, posture_weight, posture_gain * (q_home - q),
+    (:func:`check_cost_shapes`). Loops: at these sizes BLAS's per-call cost was most of the
+    time."""
+    m, n = L.shape[0], Jc.shape[1]
+    J = np.zeros((m, n))
+    for r in range(m):
+        for a in range(6):
+            la = L[r, a]
+            for j in range(n):
+                J[r, j] += la * Jc[a, j]
+    JtJ, Jte = _gram(J, e)  # (once: the null space's and the cost's)
+    _gram_cost(JtJ, Jte, gain, damping, posture_weight, posture_gain * (q_home - q),
                _gram_nullspace(JtJ), H, g)
+
+
+@numba.njit(cache=True)
+def _gram(J: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``JᵀJ`` (n, n) and ``Jᵀe`` (n,) of J (m, n), e (m,), compiled as loops."""
+    n = J.shape[1]
+    JtJ, Jte = np.zeros((n, n)), np.zeros(n)
+    for r in range(J.shape[0]):
+        er = e[r]
+        for a in range(n):
+            ja = J[r, a]
+            Jte[a] += ja * er
+            for b in range(a, n):
+                JtJ[a, b] += ja * J[r, b]
+    for a in range(n):
+        for b in range(a):
+            JtJ[a, b] = JtJ[b, a]
+    return JtJ, Jte
 
 
 def nullspace(J: ArrayLike) -> FloatArray:
@@ -161,7 +186,7 @@ def nullspace(J: ArrayLike) -> FloatArray:
 def _nullspace(J: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n), compiled (see
     :func:`_gram_nullspace`)."""
-    return _gram_nullspace(J.T @ J)
+    return _gram_nullspace(_gram(J, np.zeros(J.shape[0]))[0])
 
 
 @numba.njit(cache=True)
@@ -169,12 +194,13 @@ def _gram_nullspace(JtJ: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n) from ``JᵀJ`` (n, n), compiled.
 
     The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
-    ascending): one small eigh instead of an SVD. Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max,
-    well above the eigenvalues' round-off (~1e-16 σ²_max)."""
+    ascending): one small eigh (:func:`~armservo._linalg.symmetric_eigh`) instead of an SVD.
+    Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max, well above the eigenvalues' round-off
+    (~1e-16 σ²_max)."""
     n = JtJ.shape[0]
     if n == 0:
         return np.empty((0, 0))
-    lam, V = np.linalg.eigh(JtJ)
+    lam, V = symmetric_eigh(JtJ)
     tol = 1e-12 * max(lam[-1], 1e-24)
     null = 0
     for i in range(n):
@@ -188,7 +214,8 @@ def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_wei
           qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
     (ten small numpy calls before)."""
-    _gram_cost(J.T @ J, J.T @ e, gain, damping, posture_weight, qdot_posture, N, H, g)
+    JtJ, Jte = _gram(J, e)
+    _gram_cost(JtJ, Jte, gain, damping, posture_weight, qdot_posture, N, H, g)
 
 
 @numba.njit(cache=True)
@@ -196,14 +223,20 @@ def _gram_cost(JtJ: FloatArray, Jte: FloatArray, gain: float, damping: float,
                posture_weight: float, qdot_posture: FloatArray, N: FloatArray, H: FloatArray,
                g: FloatArray) -> None:
     """:func:`_cost` from ``JᵀJ`` (n, n) and ``Jᵀe`` (n,)."""
-    H[:] = JtJ
-    g[:] = gain * Jte
-    for i in range(H.shape[0]):
-        H[i, i] += damping
+    n = H.shape[0]
+    for a in range(n):
+        g[a] = gain * Jte[a]
+        for b in range(n):
+            H[a, b] = JtJ[a, b]
+        H[a, a] += damping
     if posture_weight > 0 and N.shape[0] > 0:
-        NtN = N.T @ N
-        H += posture_weight * NtN
-        g -= posture_weight * (NtN @ qdot_posture)
+        for a in range(n):
+            for b in range(n):
+                ntn = 0.0  # (NᵀN)[a, b]
+                for r in range(N.shape[0]):
+                    ntn += N[r, a] * N[r, b]
+                H[a, b] += posture_weight * ntn
+                g[a] -= posture_weight * ntn * qdot_posture[b]
 
 
 def available_solvers() -> list[str]:

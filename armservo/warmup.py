@@ -1,7 +1,8 @@
 """Compile the servo's kernels before a real-time loop (``armservo warm-up``).
 
 The servo's per-frame and refit kernels are compiled by numba the first time each meets a new
-argument type, and cached on disk beside the modules (``__pycache__``) for later processes. The
+argument type, and cached on disk for later processes (``~/.cache/armservo``: see
+:mod:`armservo._numba_cache`). The
 first compile of them all takes about 30 s, and it happens inside ``VisualServo.step``, most of
 it on the first tick that acts on trusted traces; a kernel first met later (markers lost with
 many in view, a still target) compiles then, for about a second. A loop driving a real arm

@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from scipy.linalg import lapack
 
 import armservo.servo as servo_mod
-from armservo._linalg import DPOSV, numpy_sum, spd_solve
+from armservo._linalg import DPOSV, numpy_sum, smallest_eigenvector, spd_solve, symmetric_eigh
 from armservo._validate import all_finite
 from armservo.limits import within_bounds
 from armservo.qp import interaction_cost
@@ -176,3 +176,68 @@ def test_pose_gap_known_answers() -> None:
                         np.array(q.translation), 0.5)
         want = 0.0 if p is q else 0.05 + 0.5 * 0.3
         assert gap == pytest.approx(want, abs=1e-7)
+
+
+def _symmetric(n: int, m: int, seed: int, kind: str) -> FloatArray:
+    """A symmetric (n, n) test matrix: a Gram matrix of m rows, one with a weak direction, an
+    indefinite one or a diagonal one."""
+    rng = np.random.default_rng(seed)
+    if kind == "diagonal":
+        return np.diag(rng.normal(size=n))
+    if kind == "indefinite":
+        a = rng.normal(size=(n, n))
+        return a + a.T
+    J = rng.normal(size=(m, n)) * 10.0 ** rng.uniform(-3, 3)
+    if kind == "weak" and n > 1:
+        u = rng.normal(size=n)
+        u /= np.linalg.norm(u)
+        J = J - (1.0 - 10.0 ** rng.uniform(-9, -1)) * np.outer(J @ u, u)
+    return J.T @ J
+
+
+_kinds = st.sampled_from(["gram", "weak", "diagonal", "indefinite"])
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.integers(0, 8), st.integers(1, 40), st.integers(0, 2**32 - 1), _kinds)
+def test_symmetric_eigh_is_an_eigendecomposition(n: int, m: int, seed: int, kind: str) -> None:
+    """The loops' eigh: numpy's eigenvalues, ascending, with orthonormal eigenvectors, to
+    round-off of the largest."""
+    A = _symmetric(n, m, seed, kind)
+    w, V = symmetric_eigh(A)
+    assert w.shape == (n,) and V.shape == (n, n)
+    if n == 0:
+        return
+    scale = max(float(np.abs(A).max()), 1e-300)
+    np.testing.assert_allclose(w, np.linalg.eigvalsh(A), rtol=0, atol=1e-13 * n * scale)
+    assert np.all(np.diff(w) >= 0)
+    assert np.abs(A @ V - V * w).max() <= 1e-13 * n * scale
+    np.testing.assert_allclose(V.T @ V, np.eye(n), rtol=0, atol=1e-13 * n)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.integers(1, 8), st.integers(1, 40), st.integers(0, 2**32 - 1),
+       st.sampled_from(["gram", "weak", "diagonal"]))
+def test_smallest_eigenvector_is_that_of_the_smallest_eigenvalue(n: int, m: int, seed: int,
+                                                                 kind: str) -> None:
+    """Inverse iteration (with a gap) or the full eigh (without): a unit vector whose Rayleigh
+    quotient is the smallest eigenvalue, an eigenvector to round-off."""
+    G = _symmetric(n, m, seed, kind)
+    if kind == "diagonal":
+        G = np.abs(G)  # (positive semi-definite, as the phase law's LᵀL)
+    v = smallest_eigenvector(G)
+    lam = np.linalg.eigvalsh(G)
+    scale = max(float(lam[-1]), 1e-300)
+    assert abs(float(v @ v) - 1.0) <= 1e-14 * n
+    assert abs(float(v @ G @ v) - lam[0]) <= 1e-12 * scale
+    rho = float(v @ G @ v)
+    assert np.abs(G @ v - rho * v).max() <= 1e-11 * scale
+
+
+def test_eigen_kernels_of_a_non_finite_matrix_give_nan_not_an_exception() -> None:
+    """(numba's LAPACK eigh raises on NaN inside a kernel; these give NaN, which the QP's
+    finite check turns into a failed solve and a decelerating command)"""
+    G = np.eye(6)
+    G[2, 3] = G[3, 2] = np.nan
+    assert not np.all(np.isfinite(smallest_eigenvector(G)))
+    assert not np.all(np.isfinite(symmetric_eigh(G)[0]))

@@ -750,7 +750,7 @@ def test_task_cost_with_a_null_space_and_weights_is_the_documented_quadratic() -
 @pytest.mark.parametrize(("m", "rank"), [(8, 6), (32, 6), (4, 4), (2, 2)])
 def test_interaction_cost_is_the_task_cost_of_the_composed_task(m: int, rank: int) -> None:
     """The servo's one-call cost: task_cost of J = L Jc, posture k_p (q_home - q) in J's null
-    space, bit for bit."""
+    space (to round-off: it forms L Jc in its own loops, numpy with BLAS)."""
     rng = np.random.default_rng(m + rank)
     L = rng.normal(size=(m, rank)) @ rng.normal(size=(rank, 6))
     Jc, e = rng.normal(size=(6, 7)), rng.normal(size=m)
@@ -758,8 +758,8 @@ def test_interaction_cost_is_the_task_cost_of_the_composed_task(m: int, rank: in
     H, g = interaction_cost(L, Jc, e, 0.8, 1e-3, 0.05, 1.5, q_home, q)
     J = L @ Jc
     H0, g0 = task_cost(J, e, 0.8, 1e-3, 0.05, 1.5 * (q_home - q), nullspace(J))
-    np.testing.assert_array_equal(H, H0)
-    np.testing.assert_array_equal(g, g0)
+    np.testing.assert_allclose(H, H0, rtol=1e-12, atol=1e-12 * np.abs(H0).max())
+    np.testing.assert_allclose(g, g0, rtol=1e-12, atol=1e-12 * np.abs(g0).max())
     assert nullspace(J).shape == (7 - rank, 7)
 
 

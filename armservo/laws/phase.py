@@ -23,6 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from armservo._linalg import smallest_eigenvector
 from armservo._validate import check_shape
 from armservo.fits import AnyModel, as_params, point_at, trajectory_points
 from armservo.interaction import point_rows
@@ -160,17 +161,41 @@ def _aligned_interaction(x_hat: np.ndarray, d: np.ndarray, inv_z: np.ndarray, L:
     The projection leaves one weak direction, the orbit about the spin axis. It is exactly null
     only with the true depths; with Ẑ it keeps a tiny singular value that would turn fit noise
     into large motions along the orbit. The symmetry is made exact: ``L - σ₆u₆v₆ᵀ = L(I -
-    v₆v₆ᵀ)``, v₆ the eigenvector of LᵀL of the smallest eigenvalue (a 6x6 eigh: cheaper than
-    the SVD of L)."""
+    v₆v₆ᵀ)``, v₆ the eigenvector of LᵀL of the smallest eigenvalue
+    (:func:`~armservo._linalg.smallest_eigenvector`). Loops throughout: at these sizes BLAS's
+    per-call cost was most of the time."""
     point_rows(x_hat, inv_z, L)
-    t = d.ravel()
-    nt = math.sqrt(np.dot(t, t))
+    rows = L.shape[0]
+    nt = 0.0
+    for m in range(x_hat.shape[0]):
+        nt += d[m, 0] * d[m, 0] + d[m, 1] * d[m, 1]
+    nt = math.sqrt(nt)
     if nt <= 1e-12:
         return
-    t = t / nt
-    L -= np.outer(t, t @ L)
-    v = np.linalg.eigh(L.T @ L)[1][:, 0]
-    L -= np.outer(L @ v, v)
+    tL = np.zeros(6)  # t̂ᵀL
+    for r in range(rows):
+        tr = d[r // 2, r % 2] / nt
+        for j in range(6):
+            tL[j] += tr * L[r, j]
+    G = np.zeros((6, 6))  # LᵀL of the projected L
+    for r in range(rows):
+        tr = d[r // 2, r % 2] / nt
+        for j in range(6):
+            L[r, j] -= tr * tL[j]
+        for a in range(6):
+            la = L[r, a]
+            for b in range(a, 6):
+                G[a, b] += la * L[r, b]
+    for a in range(6):
+        for b in range(a):
+            G[a, b] = G[b, a]
+    v = smallest_eigenvector(G)
+    for r in range(rows):
+        Lv = 0.0
+        for j in range(6):
+            Lv += L[r, j] * v[j]
+        for j in range(6):
+            L[r, j] -= Lv * v[j]
 
 
 class PhaseLaw(TrajectoryLaw):
