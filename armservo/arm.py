@@ -230,7 +230,11 @@ class Arm:
 
     def camera_kinematics(self, q: ArrayLike) -> tuple[pin.SE3, FloatArray]:
         """Camera pose and LOCAL Jacobian from one forward-kinematics pass."""
-        qv = self.check_q(q)
+        return self._camera_kinematics(self.check_q(q))
+
+    def _camera_kinematics(self, qv: FloatArray) -> tuple[pin.SE3, FloatArray]:
+        """:meth:`camera_kinematics` of a finite float (nq,) array (checked by the caller: the
+        servo, every frame)."""
         # computeJointJacobians also runs forward kinematics (data.oMi), which
         # updateFramePlacement needs; computeFrameJacobian alone leaves oMi stale.
         pin.computeJointJacobians(self.model, self.data, qv)

@@ -103,9 +103,14 @@ class JointLimits:
         if q.shape != self.q_min.shape or qd.shape != self.q_min.shape:
             raise ValueError(f"q and qdot_prev must have shape {self.q_min.shape}, got {q.shape} "
                              f"and {qd.shape}")
+        return self._bounds(q, qd, float(dt))
+
+    def _bounds(self, q: FloatArray, qdot_prev: FloatArray, dt: float) -> VelocityBounds:
+        """:meth:`bounds` of float arrays of the joints' shape (checked by the caller: the
+        servo, every frame)."""
         n = self.q_min.shape[0]
         lb, ub = np.empty(n), np.empty(n)
-        _bounds(q, qd, self._lo, self._hi, self.v_max, self.a_max, self.gain, float(dt), lb, ub)
+        _bounds(q, qdot_prev, self._lo, self._hi, self.v_max, self.a_max, self.gain, dt, lb, ub)
         return VelocityBounds(lb, ub)
 
 

@@ -195,6 +195,7 @@ class VisualServo:
         self.desired_pixels = desired
         self.desired = camera.to_normalized(desired)
         self.k = desired.shape[0]
+        self._nq = arm.nq
         self.depth = positive(depth, "depth")
         self.dt = positive(dt, "dt")
         self.gain: float | AdaptiveGain = gain if isinstance(gain, AdaptiveGain) \
@@ -285,12 +286,14 @@ class VisualServo:
         self._qdot_prev = qdot
         if Jc is None and q is not None:
             Jc = self.arm.camera_jacobian(q)
-        twist = Jc @ qdot if Jc is not None else np.zeros(6)
         if law is None:
+            twist = Jc @ qdot if Jc is not None else np.zeros(6)
             return ServoOutput(t, qdot, status, LawStatus.NOT_RUN, np.zeros(0), math.nan,
                                n_visible, twist, np.full((self.k, 2), np.nan), detail)
-        features_px = np.empty((self.k, 2))
-        img_err = _image_outputs(law.residual, law.features, *self._camera_box[4:], features_px)
+        assert Jc is not None  # (a law ran: the posture was known)
+        features_px, twist = np.empty((self.k, 2)), np.empty(6)
+        img_err = _image_outputs(law.residual, law.features, *self._camera_box[4:], features_px,
+                                 Jc, qdot, twist)
         return ServoOutput(t, qdot, status, law.status, law.error, img_err, n_visible, twist,
                            features_px, detail, law.info, speed_scale)
 
@@ -309,7 +312,7 @@ class VisualServo:
             ValueError / TypeError: wrong shapes or types (API misuse). Bad *values* (NaN
                 joints, bad timestamps, NaN/inf pixels) are not errors: they give a status.
         """
-        q_arr = as_vector(q, self.arm.nq, "q", finite=False).copy()
+        q_arr = as_vector(q, self._nq, "q", finite=False).copy()
         xy, n_visible = self._clean_pixels(pixels)
         try:
             t = float(t)
@@ -322,9 +325,9 @@ class VisualServo:
         self._t_prev = t
         self._q_prev = q_arr.copy()
 
-        pose, Jc = self.arm.camera_kinematics(q_arr)
+        pose, Jc = self.arm._camera_kinematics(q_arr)  # (q_arr checked above)
         inp = LawInput(t, xy, self.desired, self.depth, pose, q_arr)
-        bounds = self.limits.bounds(q_arr, self._qdot_prev, self.dt)
+        bounds = self.limits._bounds(q_arr, self._qdot_prev, self.dt)  # (checked arrays)
         if self.mode == "stop_and_go":
             law = self._stop_and_go_task(inp)
             if law is None:
@@ -452,13 +455,20 @@ def _twist_scale(twist: FloatArray, speed_cap: float, rate_cap: float) -> float:
 
 @numba.njit(cache=True)
 def _image_outputs(residual: FloatArray, features: FloatArray, fx: float, fy: float, cx: float,
-                   cy: float, features_px: FloatArray) -> float:
+                   cy: float, features_px: FloatArray, Jc: FloatArray, qdot: FloatArray,
+                   twist: FloatArray) -> float:
     """The RMS image error [px] of the markers with a finite residual (k, 2) [normalised] (NaN
-    if none), and the law's ``features`` (k, 2) in pixels into ``features_px``; compiled
-    (seven numpy calls before, whose sum it reproduces bit for bit). ValueError for arrays
-    that are not (k, 2) like ``features_px`` (a law's, unchecked before)."""
+    if none), the law's ``features`` (k, 2) in pixels into ``features_px`` and the camera twist
+    ``Jc q̇`` (6,) into ``twist``; compiled (eight numpy calls before, whose sum it reproduces
+    bit for bit). ValueError for arrays that are not (k, 2) like ``features_px`` (a law's,
+    unchecked before)."""
     if features.shape != features_px.shape or residual.shape != features_px.shape:
         raise ValueError("a law's features and residual must have shape (k, 2)")
+    for i in range(6):
+        acc = 0.0
+        for j in range(qdot.shape[0]):
+            acc += Jc[i, j] * qdot[j]
+        twist[i] = acc
     for m in range(features.shape[0]):
         features_px[m, 0] = features[m, 0] * fx + cx
         features_px[m, 1] = features[m, 1] * fy + cy

@@ -86,11 +86,15 @@ def test_pixel_cleaning_is_the_numpy_formula(p: FloatArray) -> None:
 
 @settings(max_examples=200, deadline=None)
 @given(hnp.arrays(np.float64, (6, 2), elements=st.one_of(_floats, _finite)),
-       hnp.arrays(np.float64, (6, 2), elements=_finite))
-def test_image_outputs_are_the_numpy_formulas(residual: FloatArray, features: FloatArray) -> None:
+       hnp.arrays(np.float64, (6, 2), elements=_finite), st.integers(0, 2**32 - 1))
+def test_image_outputs_are_the_numpy_formulas(residual: FloatArray, features: FloatArray,
+                                              seed: int) -> None:
     fx, fy, cx, cy = _camera_box[4:]
-    out = np.empty((6, 2))
-    err = servo_mod._image_outputs(residual, features, fx, fy, cx, cy, out)
+    out, twist = np.empty((6, 2)), np.empty(6)
+    rng = np.random.default_rng(seed)
+    Jc, qdot = rng.normal(size=(6, 7)), rng.normal(size=7)
+    err = servo_mod._image_outputs(residual, features, fx, fy, cx, cy, out, Jc, qdot, twist)
+    np.testing.assert_allclose(twist, Jc @ qdot, rtol=1e-14, atol=1e-14)
     with np.errstate(over="ignore", invalid="ignore"):  # (inf and huge rows: not finite)
         r = residual * [fx, fy]
         sq = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
@@ -101,11 +105,13 @@ def test_image_outputs_are_the_numpy_formulas(residual: FloatArray, features: Fl
 
 
 def test_image_outputs_of_a_law_with_wrong_shapes_raise() -> None:
-    out = np.empty((4, 2))
+    out, Jc, qdot, twist = np.empty((4, 2)), np.zeros((6, 6)), np.zeros(6), np.empty(6)
     with pytest.raises(ValueError, match=r"\(k, 2\)"):
-        servo_mod._image_outputs(np.zeros((3, 2)), np.zeros((4, 2)), *_camera_box[4:], out)
+        servo_mod._image_outputs(np.zeros((3, 2)), np.zeros((4, 2)), *_camera_box[4:], out, Jc,
+                                 qdot, twist)
     with pytest.raises(ValueError, match=r"\(k, 2\)"):
-        servo_mod._image_outputs(np.zeros((4, 2)), np.zeros((5, 2)), *_camera_box[4:], out)
+        servo_mod._image_outputs(np.zeros((4, 2)), np.zeros((5, 2)), *_camera_box[4:], out, Jc,
+                                 qdot, twist)
 
 
 @pytest.mark.parametrize("capped", [False, True])
