@@ -263,7 +263,7 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
     """Wrap the stage functions so that each call adds its duration to ``log[stage]`` (and each
     ``QPSolver.solve`` its result to ``qp_results``)."""
     targets: list[tuple[Any, str, str]] = [
-        (Arm, "camera_kinematics", "kinematics"),
+        (Arm, "_camera_kinematics", "kinematics"),
         (traces_mod.TraceBuffer, "compensated", "compensation"),
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
