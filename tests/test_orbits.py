@@ -131,6 +131,32 @@ def test_the_solve_is_that_of_the_documented_normal_equations() -> None:
     assert np.isfinite(got).all()
 
 
+@pytest.mark.parametrize("k", [1, 5, 64])
+def test_the_solves_of_many_markers_are_each_markers_own(k: int) -> None:
+    """The markers are solved side by side (the innermost loop): each gets what a solve of its
+    own normal equations gives, bit for bit whatever the others hold (a dense solve's answer
+    to round-off), and a marker that is not positive definite its prior."""
+    rng = np.random.default_rng(k)
+    M = _orbits(rng, k)
+    phases = rng.uniform(0, 6, size=30)
+    positions = rng.normal(scale=0.05, size=(30, 3))
+    A, c = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    prior = M + 0.01
+    every = orbits_from_rays(A, c, prior, 1e-3)
+    bad = A.copy()
+    bad[0, 4, 4] = -1e6  # marker 0 not positive definite
+    broken = orbits_from_rays(bad, c, prior, 1e-3)
+    np.testing.assert_array_equal(broken[0], prior[0])
+    for i in range(k):
+        alone = orbits_from_rays(A[i:i + 1], c[i:i + 1], prior[i:i + 1], 1e-3)[0]
+        np.testing.assert_array_equal(every[i], alone)
+        if i:
+            np.testing.assert_array_equal(broken[i], alone)
+        mu = 1e-3 * np.trace(A[i]) / 9.0 + 1e-12
+        m = np.linalg.solve(A[i] + mu * np.eye(9), c[i].ravel() + mu * prior[i].T.ravel())
+        np.testing.assert_allclose(every[i], m.reshape(3, 3).T, rtol=1e-9, atol=1e-12)
+
+
 def test_wrong_shapes_raise_naming_the_argument() -> None:
     """The sums and the solve are compiled loops that do not check their indices: the Python
     functions check the shapes first."""
