@@ -61,3 +61,16 @@ def test_kernels_cache_under_the_source_keyed_directory(tmp_path: Path) -> None:
     mine = tmp_path / "mine"
     got = _probe(env | {"NUMBA_CACHE_DIR": str(mine)})
     assert got["path"].startswith(str(mine)) and got["config"] == str(mine)
+
+
+def test_only_the_most_recently_used_cache_directories_are_kept(tmp_path: Path) -> None:
+    for i in range(7):
+        d = tmp_path / f"numba-{i:016x}"
+        d.mkdir()
+        (d / "index.nbi").write_text("")
+        os.utime(d, (1000.0 + i, 1000.0 + i))
+    (tmp_path / "other").mkdir()
+    cache_mod.prune(tmp_path, kept=4)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == ["numba-0000000000000003", "numba-0000000000000004", "numba-0000000000000005",
+                    "numba-0000000000000006", "other"]
