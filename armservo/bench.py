@@ -55,7 +55,7 @@ from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solver
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
 
-STAGES = ("kinematics", "carry", "compensation", "omega_search", "trajectory_fit", "fold",
+STAGES = ("kinematics", "carried_frame", "compensation", "omega_search", "trajectory_fit", "fold",
           "error_law", "qp_cost", "qp_solve")
 #: Backends benchmarked by default, those installed (osqp always is).
 DEFAULT_SOLVERS = ("osqp", "daqp", "proxqp")
@@ -267,7 +267,7 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
         (traces_mod.TraceBuffer, "compensated", "compensation"),
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
-        (traces_mod, "_carry_frame", "carry"),
+        (traces_mod, "_carry_frame", "carried_frame"),
         (traces_mod, "ray_sums", "fold"),
         (traces_mod, "accumulate_ray_sums", "fold"),
         (traces_mod, "solve_orbits", "fold"),
@@ -633,10 +633,10 @@ def format_table(results: Sequence[BenchResult]) -> str:
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
     return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
             "columns are means per tick (the ω search and the refits run every few ticks when "
-            "the fit is carried: amortised; carry: the one compiled call of a frame for the "
-            "carried fit, its push, carry or fold; fold: folds outside it); regime: approach "
-            "(timed from the first tick the servo acts until the view is held: the arm "
-            "converging) or goal (timed once the "
+            "the fit is carried: amortised; carried_frame: the one compiled call of a frame "
+            "for the carried fit, its push, carry or fold; fold: folds outside it); regime: "
+            "approach (timed from the first tick the servo acts until the view is held: the "
+            "arm converging) or goal (timed once the "
             "desired view is held); carried: ticks whose fit was carried, not refitted, out "
             "of the ticks timed; folded: those of them with the frames since folded into the "
             "carried orbits; QP backend: solves with active bounds, sent to "
