@@ -142,16 +142,29 @@ def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: fl
                           q_home: FloatArray, q: FloatArray, H: FloatArray, g: FloatArray
                           ) -> None:
     """:func:`interaction_cost` into ``H`` (n, n) and ``g`` (n,), compiled; shapes unchecked
-    (:func:`check_cost_shapes`). Loops: at these sizes BLAS's per-call cost was most of the
-    time."""
-    m, n = L.shape[0], Jc.shape[1]
-    J = np.zeros((m, n))
-    for r in range(m):
-        for a in range(6):
-            la = L[r, a]
+    (:func:`check_cost_shapes`). ``JᵀJ = J_cᵀ (LᵀL) J_c`` and ``Jᵀe = J_cᵀ (Lᵀe)``: the rows
+    of L are summed once, into 6x6 (not into n x n through the (m, n) J), in loops (at these
+    sizes BLAS's per-call cost was most of the time)."""
+    n = Jc.shape[1]
+    G, b = _gram(L, e)
+    GJ = np.zeros((6, n))
+    for a in range(6):
+        for c in range(6):
+            gac = G[a, c]
             for j in range(n):
-                J[r, j] += la * Jc[a, j]
-    JtJ, Jte = _gram(J, e)  # (once: the null space's and the cost's)
+                GJ[a, j] += gac * Jc[c, j]
+    JtJ, Jte = np.zeros((n, n)), np.zeros(n)
+    for a in range(6):
+        ba = b[a]
+        for i in range(n):
+            jai = Jc[a, i]
+            Jte[i] += jai * ba
+            for j in range(i, n):
+                JtJ[i, j] += jai * GJ[a, j]
+    for i in range(n):
+        for j in range(i):
+            JtJ[i, j] = JtJ[j, i]
+    # (JᵀJ once: the null space's and the cost's)
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, posture_gain * (q_home - q),
                _gram_nullspace(JtJ), H, g)
 
