@@ -364,27 +364,37 @@ def _fold_view(A: FloatArray, rhs: FloatArray, prior: FloatArray, prior_weight: 
 
 
 #: :func:`_carry_frame`'s verdicts: the frame is not for the carried fit (nothing changed but
-#: the frame written at the buffer's head slots); the carried fit explains it; the fold does; the
-#: fold does not (its sums now hold the frames up to this one).
-_NOT_CARRIED, _CARRIED, _FOLDED, _FOLD_REFUSED = range(4)
+#: the frame written at its slots); the carried fit explains it; the fold does; the fold does
+#: not (its sums now hold the frames up to this one); a fold is to be tried whose window has no
+#: sums yet.
+_NOT_CARRIED, _CARRIED, _FOLDED, _FOLD_REFUSED, _NEEDS_SUMS = range(5)
 
 
 @numba.njit(cache=True)
-def _carry_frame(t: float, xy: FloatArray, R: FloatArray, p: FloatArray, times: FloatArray,
-                 xys: FloatArray, rays: FloatArray, positions: FloatArray, head: int,
-                 capacity: int, stored: int, M: FloatArray, R0: FloatArray, p0: FloatArray,
-                 depth: float, radius: float, judged: bool, bound: float, omega: float,
-                 t_ref: float, projective: bool, fitted: NDArray[np.bool_],
+def _carry_frame(write: bool, t: float, xy: FloatArray, R: FloatArray, p: FloatArray,
+                 times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray,
+                 slot: int, capacity: int, stored: int, M: FloatArray, R0: FloatArray,
+                 p0: FloatArray, depth: float, radius: float, judged: bool, bound: float,
+                 omega: float, t_ref: float, projective: bool, fitted: NDArray[np.bool_],
                  trusted: NDArray[np.bool_], fold: bool, frames: int, A: FloatArray,
                  rhs: FloatArray, summed: int, prior_weight: float, H: FloatArray) -> int:
-    """A frame for a carried fit, in one compiled call: written at the buffer's head slots
-    (:func:`_store`; ``stored`` frames once it is in), then judged as
-    :meth:`TraceEstimator._carried_estimate` judges it (the fit seen from the camera, else the
-    frames since folded in, into ``H``; ``judged``: ``carry_innovation`` is set, ``bound`` the
-    carried fit's); returns a verdict (:data:`_CARRIED`...). ``frames``: the carried fit's
-    window and every frame since; ``A, rhs``: their ray sums, over ``summed`` frames (-1: none
-    yet), to which the frames since are added."""
-    if not _store(times, xys, rays, positions, head, capacity, t, xy, R, p):
+    """The newest frame (time t [s], points xy (k, 2), camera rotation R and position p [m]),
+    judged for a carried fit in one compiled call (:meth:`TraceEstimator._carried_estimate`):
+    written at the buffer's slot ``slot`` first if ``write`` (:func:`_store`; ``stored``
+    frames once it is in), then explained by the carried fit's world orbits ``M`` seen from the
+    camera, if it is within ``radius`` of where the fit was made (R0, p0; ``depth`` [m]), or
+    else by the fold, into ``H``; ``judged``: ``carry_innovation`` is set, ``bound`` the
+    carried fit's. Returns a verdict (:data:`_CARRIED`...). ``frames``: the carried fit's window
+    and every frame since; ``A, rhs``: their ray sums, over ``summed`` frames (-1: none yet), to
+    which the frames since are added."""
+    seen = False
+    for m in range(xy.shape[0]):
+        if np.isfinite(xy[m, 0]) and np.isfinite(xy[m, 1]):
+            seen = True
+            break
+    if write:
+        _store(times, xys, rays, positions, slot, capacity, t, xy, R, p)
+    if not seen:
         return _NOT_CARRIED  # (a frame seeing nothing refits)
     phase = omega * (t - t_ref)
     c, s = math.cos(phase), math.sin(phase)
@@ -392,11 +402,13 @@ def _carry_frame(t: float, xy: FloatArray, R: FloatArray, p: FloatArray, times: 
                               trusted, H)
     if near and _explained(n, sq, judged, bound):
         return _CARRIED
-    if not fold or frames > stored or summed < 0:
+    if not fold or frames > stored:
         return _NOT_CARRIED
+    if summed < 0:
+        return _NEEDS_SUMS
     new = frames - summed
     if new > 0:
-        end = (head + 1) % capacity + capacity  # (the newest frames, oldest first)
+        end = (slot + 1) % capacity + capacity  # (the newest frames, oldest first)
         cos_ph, sin_ph = cos_sin(omega * (times[end - new:end] - t_ref))
         accumulate_ray_sums(A, rhs, rays[:, end - new:end], positions[end - new:end], cos_ph,
                             sin_ph)
@@ -406,8 +418,15 @@ def _carry_frame(t: float, xy: FloatArray, R: FloatArray, p: FloatArray, times: 
 
 @numba.njit(cache=True)
 def _explained(n: int, sq: float, judged: bool, bound: float) -> bool:
-    """:meth:`TraceEstimator._explains` of ``n`` trusted markers missing by ``sq``
-    (:func:`_misses`), compiled."""
+    """True if a carried fit explains the newest frame, from its miss of it (``n``, ``sq``:
+    :func:`_misses`): its fit covers every marker seen now (a marker that came into view may be
+    trusted by a refit), and, if ``judged`` (``carry_innovation`` set), its prediction at the
+    frame's phase ``ω (t - t_ref)`` lies within ``bound`` RMS of the trusted markers seen
+    (``carry_innovation``, or the carried refit's own miss of its newest frame where that was
+    larger, up to ``carry_innovation_max``). A marker whose fit the estimator distrusts
+    (:func:`_outliers`) waits for the next ω update's refit: its window, not a refit, is what
+    is wrong, and refitting every frame for it cost 26 of 300 goal ticks with 64 markers.
+    Compiled."""
     if n < 0:
         return False
     if not judged:
@@ -880,9 +899,9 @@ class TraceEstimator:
     def _push_carried(self, t: float, xy: FloatArray, camera_pose: pin.SE3
                       ) -> TraceEstimate | None:
         """The frame pushed and the carried or folded estimate of :meth:`estimate`, if the frame
-        is one it would carry or fold, in one compiled call (:func:`_carry_frame`); else None,
-        the frame not pushed (the fold's sums may hold it: the fold that :meth:`estimate` then
-        tries adds nothing twice)."""
+        is one it would carry or fold, in one compiled call (:meth:`_carried_estimate`); else
+        None, the frame not pushed (the fold's sums may hold it: the fold that :meth:`estimate`
+        then tries adds nothing twice)."""
         carried, buf = self._carried, self.buffer
         if carried is None or not self._omega or self._still or self._pending is not None \
                 or self._since_local + 1 >= self.local_every \
@@ -891,33 +910,14 @@ class TraceEstimator:
         xy = np.asarray(xy, dtype=float)
         if xy.shape != (self.k, 2):
             return None  # (push names the culprit)
-        est = carried.estimate
-        f = est.fit
-        assert f is not None
-        sums = self._sums
-        frames = est.n_frames + self._pushes + 1 - carried.pushes
-        H = np.empty(carried.orbits.shape)
-        verdict = _carry_frame(
-            float(t), xy, np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation),
-            buf._t, buf._xy, buf._ray, buf._p, buf._head, buf.capacity,
-            min(buf._n + 1, buf.capacity), carried.orbits, carried.rotation, carried.position,
-            carried.depth, self.carry_radius, self.carry_innovation is not None, carried.bound,
-            f.omega, f.t_ref, f.model == "projective", f.valid, est.valid, self.fold, frames,
-            _NO_SUMS.A if sums is None else sums.A, _NO_SUMS.c if sums is None else sums.c,
-            -1 if sums is None else sums.frames, self.fold_prior, H)
-        if verdict in (_FOLDED, _FOLD_REFUSED):
-            assert sums is not None
-            sums.frames = frames
-        if verdict not in (_CARRIED, _FOLDED):
+        est = self._carried_estimate(carried, float(t), xy, camera_pose, write=True)
+        if est is None:
             return None
         buf._advance(True)
         self._pushes += 1
         self._since_search = 0
         self._since_local += 1
-        self._folding = verdict == _FOLDED
-        if verdict == _CARRIED:
-            return self._seen(est, H, est.n_frames, est.span_s, folded=False)
-        return self._seen(est, H, frames, float(t) - (f.t_ref - est.span_s), folded=True)
+        return est
 
     def estimate(self, camera_pose: pin.SE3, depth: float) -> TraceEstimate:
         """Fit the traces as seen from ``camera_pose`` (the current camera); ``depth`` is Ẑ [m],
@@ -985,7 +985,9 @@ class TraceEstimator:
         carried, self._carried = self._carried, None  # kept only by a trusted refit
         if self._omega and fresh and carried is not None and self._since_local < self.local_every:
             self._carried = carried
-            est_c = self._carried_estimate(carried, camera_pose)
+            t_new, xy_new = self.buffer.newest()
+            est_c = self._carried_estimate(carried, t_new, np.ascontiguousarray(xy_new),
+                                           camera_pose, write=False)
             if est_c is not None:
                 return est_c
             self._carried = None  # refit below; a trusted refit makes a new one
@@ -1130,25 +1132,6 @@ class TraceEstimator:
         self.depth_scale = scale
         return t, fit, depth * factor
 
-    def _explains(self, n: int, miss: float) -> bool:
-        """True if a carried estimate explains the newest frame, from its miss of it (``n``,
-        ``miss``: :meth:`_miss`, or what the carry or fold found): its fit covers every marker
-        seen now (a marker that came into view may be trusted by a refit), and its prediction
-        at the frame's phase ``ω (t - t_ref)`` lies within ``carry_innovation`` RMS of the
-        trusted markers seen, or within the carried refit's own miss of its newest frame where
-        that was larger, up to ``carry_innovation_max``. A marker whose fit the estimator
-        distrusts (:func:`_outliers`) waits for the next ω update's refit: its window, not a
-        refit, is what is wrong, and refitting every frame for it cost 26 of 300 goal ticks
-        with 64 markers."""
-        if n < 0:  # a marker seen and not fitted
-            return False
-        if self.carry_innovation is None:
-            return True
-        if n == 0:
-            return False  # nothing trusted to judge the carried fit by
-        assert self._carried is not None
-        return miss <= self._carried.bound
-
     def _miss(self, est: TraceEstimate) -> tuple[int, float]:
         """How the estimate's fit predicts the newest frame: -1 if a marker seen is not fitted,
         else the number of trusted markers seen; and their RMS miss [normalised] (0 if none)."""
@@ -1164,36 +1147,47 @@ class TraceEstimator:
         phase = fit.omega * (t - fit.t_ref)
         return xy, math.cos(phase), math.sin(phase)
 
-    def _carried_estimate(self, carried: _Carried, camera_pose: pin.SE3) -> TraceEstimate | None:
+    def _carried_estimate(self, carried: _Carried, t: float, xy: FloatArray,
+                          camera_pose: pin.SE3, write: bool) -> TraceEstimate | None:
         """The carried fit seen from the camera (see ``carry``), or else with the frames since
-        folded in (see ``fold``), if it explains the newest frame (:meth:`_explains`); None if
-        neither does (or the carried fit's window is no longer in the buffer)."""
+        folded in (see ``fold``), if it explains the newest frame (time t [s], points xy (k, 2)):
+        :func:`_carry_frame`, which writes the frame into the buffer first if ``write`` (not
+        advanced: the caller's); None if neither explains it (or the carried fit's window is no
+        longer in the buffer)."""
         est = carried.estimate
         f = est.fit
         assert f is not None
-        R, p = np.asarray(camera_pose.rotation), np.asarray(camera_pose.translation)
-        xy, c, s = self._newest_at(f)
-        projective = f.model == "projective"
+        buf = self.buffer
+        # the frame's slot and the frames pushed and stored, with it
+        slot = buf._head if write else (buf._head - 1) % buf.capacity
+        pushes = self._pushes + write
+        stored = min(buf._n + 1, buf.capacity) if write else buf._n
+        frames = est.n_frames + pushes - carried.pushes  # its window, and every frame since
         H = np.empty(carried.orbits.shape)
-        near, n, sq = _carry_view(carried.orbits, carried.rotation, carried.position,
-                                  carried.depth, self.carry_radius, R, p, projective, c, s, xy,
-                                  f.valid, est.valid, H)
-        if near and self._explains(n, _rms(n, sq)):
+        verdict = _NEEDS_SUMS
+        while verdict == _NEEDS_SUMS:
+            sums = self._sums or _NO_SUMS
+            verdict = _carry_frame(
+                write, t, xy, np.asarray(camera_pose.rotation),
+                np.asarray(camera_pose.translation), buf._t, buf._xy, buf._ray, buf._p, slot,
+                buf.capacity, stored, carried.orbits, carried.rotation, carried.position,
+                carried.depth, self.carry_radius, self.carry_innovation is not None,
+                carried.bound, f.omega, f.t_ref, f.model == "projective", f.valid, est.valid,
+                self.fold, frames, sums.A, sums.c, sums.frames, self.fold_prior, H)
+            if verdict == _NEEDS_SUMS:
+                if write:
+                    return None  # (summed from the buffer, with the frame in: push, estimate)
+                self._update_sums(frames)
+        if verdict in (_FOLDED, _FOLD_REFUSED):
+            assert self._sums is not None
+            self._sums.frames = frames
+        if verdict == _CARRIED:
             self._folding = False
             return self._seen(est, H, est.n_frames, est.span_s, folded=False)
-        if not self.fold:
-            return None
-        frames = est.n_frames + self._pushes - carried.pushes  # its window, and every frame since
-        if frames > len(self.buffer):
-            return None
-        sums = self._update_sums(frames)
-        n, sq = _fold_view(sums.A, sums.c, carried.orbits, self.fold_prior, R, p, projective, c, s,
-                           xy, f.valid, est.valid, H)
-        if not self._explains(n, _rms(n, sq)):
-            return None
-        self._folding = True
-        span = self.buffer.newest()[0] - (f.t_ref - est.span_s)
-        return self._seen(est, H, frames, span, folded=True)
+        if verdict == _FOLDED:
+            self._folding = True
+            return self._seen(est, H, frames, t - (f.t_ref - est.span_s), folded=True)
+        return None
 
     @staticmethod
     def _seen(est: TraceEstimate, H: FloatArray, n_frames: int, span_s: float, folded: bool
