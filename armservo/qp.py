@@ -146,45 +146,36 @@ def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: fl
     of L are summed once, into 6x6 (not into n x n through the (m, n) J), in loops (at these
     sizes BLAS's per-call cost was most of the time)."""
     n = Jc.shape[1]
-    G, b = _gram(L, e)
+    G, b = _gram(L, L, e)
     GJ = np.zeros((6, n))
     for a in range(6):
         for c in range(6):
             gac = G[a, c]
             for j in range(n):
                 GJ[a, j] += gac * Jc[c, j]
-    JtJ, Jte = np.zeros((n, n)), np.zeros(n)
-    for a in range(6):
-        ba = b[a]
-        for i in range(n):
-            jai = Jc[a, i]
-            Jte[i] += jai * ba
-            for j in range(i, n):
-                JtJ[i, j] += jai * GJ[a, j]
-    for i in range(n):
-        for j in range(i):
-            JtJ[i, j] = JtJ[j, i]
-    # (JᵀJ once: the null space's and the cost's)
+    JtJ, Jte = _gram(Jc, GJ, b)  # (once: the null space's and the cost's)
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, posture_gain * (q_home - q),
                _gram_nullspace(JtJ), H, g)
 
 
 @numba.njit(cache=True)
-def _gram(J: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``JᵀJ`` (n, n) and ``Jᵀe`` (n,) of J (m, n), e (m,), compiled as loops."""
-    n = J.shape[1]
-    JtJ, Jte = np.zeros((n, n)), np.zeros(n)
-    for r in range(J.shape[0]):
+def _gram(A: FloatArray, B: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``AᵀB`` (n, n) for a symmetric product (``AᵀA``, or ``J_cᵀ(G J_c)`` with G symmetric:
+    the upper triangle summed, mirrored) and ``Aᵀe`` (n,), of A, B (m, n) and e (m,), compiled
+    as loops."""
+    n = A.shape[1]
+    AtB, Ate = np.zeros((n, n)), np.zeros(n)
+    for r in range(A.shape[0]):
         er = e[r]
         for a in range(n):
-            ja = J[r, a]
-            Jte[a] += ja * er
+            ra = A[r, a]
+            Ate[a] += ra * er
             for b in range(a, n):
-                JtJ[a, b] += ja * J[r, b]
+                AtB[a, b] += ra * B[r, b]
     for a in range(n):
         for b in range(a):
-            JtJ[a, b] = JtJ[b, a]
-    return JtJ, Jte
+            AtB[a, b] = AtB[b, a]
+    return AtB, Ate
 
 
 def nullspace(J: ArrayLike) -> FloatArray:
@@ -199,7 +190,7 @@ def nullspace(J: ArrayLike) -> FloatArray:
 def _nullspace(J: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n), compiled (see
     :func:`_gram_nullspace`)."""
-    return _gram_nullspace(_gram(J, np.zeros(J.shape[0]))[0])
+    return _gram_nullspace(_gram(J, J, np.zeros(J.shape[0]))[0])
 
 
 @numba.njit(cache=True)
@@ -227,7 +218,7 @@ def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_wei
           qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
     (ten small numpy calls before)."""
-    JtJ, Jte = _gram(J, e)
+    JtJ, Jte = _gram(J, J, e)
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, qdot_posture, N, H, g)
 
 
