@@ -804,10 +804,10 @@ def _same_estimates(a: traces_mod.TraceEstimate, b: traces_mod.TraceEstimate) ->
                                     "jumps", "appearing", "no_fold"])
 def test_push_and_estimate_is_push_then_estimate_bit_for_bit(
         stream: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The carried frame's one compiled call (:meth:`TraceEstimator.push_and_estimate`) gives
-    the estimates push and estimate give, bit for bit, on streams that carry, fold, refuse
-    folds, go blind, jump off the carried fit and show a marker the fit does not have; and it
-    takes the frames it is meant for (each verdict seen)."""
+    """:meth:`TraceEstimator.push_and_estimate`, which writes the frame in the carried fit's
+    compiled judge (no push), gives the estimates push and estimate give, bit for bit, on
+    streams that carry, fold, refuse folds, sum a fold's window first, go blind, jump off the
+    carried fit and show a marker the fit does not have (each verdict seen)."""
     verdicts: list[int] = []
     kernel = traces_mod._carry_frame
 
@@ -845,7 +845,8 @@ def test_push_and_estimate_is_push_then_estimate_bit_for_bit(
     seen = set(verdicts)
     assert traces_mod._CARRIED in seen
     if stream in ("sideways", "sideways_no_gate", "sideways_jumps"):
-        assert traces_mod._FOLDED in seen
+        # (the first fold after the camera starts moving sums its window first)
+        assert {traces_mod._FOLDED, traces_mod._NEEDS_SUMS} <= seen
     if stream == "sideways_jumps":  # a fold that does not explain its frame
         assert traces_mod._FOLD_REFUSED in seen
     if stream in ("jumps", "appearing", "no_fold"):
