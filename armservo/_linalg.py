@@ -129,7 +129,7 @@ def smallest_eigenvector(G: FloatArray) -> FloatArray:
                 break
         if ok:
             v = np.empty(n)
-            for i in range(n):  # (no component of any eigenvector can be zero for every i)
+            for i in range(n):  # (a fixed start: the same answer for the same G)
                 v[i] = 1.0 + 0.1 * i
             Gv = np.empty(n)
             for _ in range(60):

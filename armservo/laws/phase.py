@@ -230,8 +230,8 @@ class PhaseLaw(TrajectoryLaw):
             raise ValueError(f"desired must have shape ({params.shape[0]}, 2), got "
                              f"{desired.shape}")
         if est.refitted or self._tau is None:
-            trusted = params if bool(est.valid.all()) else params[est.valid]
-            start = _grid_start(fit.model, trusted, desired[est.valid], self.grid)
+            kept = params if bool(est.valid.all()) else params[est.valid]
+            start = _grid_start(fit.model, kept, desired[est.valid], self.grid)
             iterations = 4
         else:
             start, iterations = self._tau, 2
@@ -250,7 +250,7 @@ class PhaseLaw(TrajectoryLaw):
 def _trusted_task(params: np.ndarray, trusted: np.ndarray, projective: bool, desired: np.ndarray,
                   tau: float, iterations: int, step_max: float, inv_depth: float
                   ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The phase task of the ``trusted`` (k,) markers of trajectories ``params`` (k, 3, 3) with
+    """The phase task of the ``trusted`` (k,) markers of trajectories ``params`` (k, ·, 3) with
     desired points ``desired`` (k, 2) at depth ``1/inv_depth`` [m], from τ = ``tau`` [rad]
     (:func:`_task_loops`); compiled in one call with its gathers. Returns τ*, e (2m,), L
     (2m, 6) and the features and residuals (k, 2) of the law's output (NaN rows for the
