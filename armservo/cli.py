@@ -397,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
         "warm-up", help="compile the servo's kernels before a real-time loop",
         description="Step short simulated episodes (every law, both modes, lost markers, a still "
                     "target) so that every compiled kernel of the servo's step is compiled, or "
-                    "loaded from numba's cache: about 30 s the first time after an install, 1-3 s "
+                    "loaded from numba's cache: about 40 s the first time after an install, 1-3 s "
                     "after. Run it once before driving a real arm: a kernel compiled inside the "
                     "loop holds the last command meanwhile.")
     p.set_defaults(func=_cmd_warm_up)

@@ -3,7 +3,7 @@
 The servo's per-frame and refit kernels are compiled by numba the first time each meets a new
 argument type, and cached on disk for later processes (``~/.cache/armservo``: see
 :mod:`armservo._numba_cache`). The
-first compile of them all takes about 30 s, and it happens inside ``VisualServo.step``, most of
+first compile of them all takes about 40 s, and it happens inside ``VisualServo.step``, most of
 it on the first tick that acts on trusted traces; a kernel first met later (markers lost with
 many in view, a still target) compiles then, for about a second. A loop driving a real arm
 would hold its last command meanwhile. :func:`warm_up` steps short simulated episodes, every
@@ -48,7 +48,7 @@ def _episode(law: str, mode: str, rate: float, markers: int = 16) -> None:
 
 def warm_up() -> float:
     """Step the episodes (see the module docstring); returns the wall time they took [s]: about
-    30 s the first time after an install (compiling), 1-3 s once numba's cache holds the
+    40 s the first time after an install (compiling), 1-3 s once numba's cache holds the
     kernels."""
     t0 = time.perf_counter()
     for law in sorted(LAWS):
