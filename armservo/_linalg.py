@@ -12,6 +12,8 @@ from numba import types
 from numba.extending import get_cython_function_address, intrinsic
 from numpy.typing import NDArray
 
+from armservo._validate import all_finite
+
 FloatArray = NDArray[np.float64]
 
 #: The address of LAPACK's ``dposv`` in SciPy's LAPACK, the one ``scipy.linalg.lapack.dposv``
@@ -184,11 +186,10 @@ def symmetric_eigh(A: FloatArray) -> tuple[FloatArray, FloatArray]:
     d, e = np.empty(n), np.zeros(n)
     if n == 0:
         return d, V
-    for v in A.flat:
-        if not np.isfinite(v):
-            d[:] = np.nan
-            V[:] = np.nan
-            return d, V
+    if not all_finite(A):
+        d[:] = np.nan
+        V[:] = np.nan
+        return d, V
     # Householder reduction to tridiagonal form, transformations accumulated in V
     for j in range(n):
         d[j] = V[n - 1, j]

@@ -273,16 +273,21 @@ def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> Non
 
 
 @numba.njit(cache=True)
+def _sees_a_marker(xy: FloatArray) -> bool:
+    """Whether a frame's points (k, 2) hold a finite row (a marker seen); compiled."""
+    for m in range(xy.shape[0]):  # noqa: SIM110 - numba compiles no generator into any()
+        if np.isfinite(xy[m, 0]) and np.isfinite(xy[m, 1]):
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray, i: int,
            capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray) -> bool:
     """One frame into slots i and i + capacity of the buffer's arrays, with its world-frame
     rays ``R [x, y, 1]ᵀ = x R[:, 0] + y R[:, 1] + R[:, 2]`` (NaN rows stay NaN); compiled.
     Returns whether a marker was seen (a row of finite points)."""
-    seen = False
-    for m in range(xy.shape[0]):
-        if np.isfinite(xy[m, 0]) and np.isfinite(xy[m, 1]):
-            seen = True
-            break
+    seen = _sees_a_marker(xy)
     for j in (i, i + capacity):
         times[j] = t
         for a in range(3):
@@ -387,11 +392,7 @@ def _carry_frame(write: bool, t: float, xy: FloatArray, R: FloatArray, p: FloatA
     carried fit's. Returns a verdict (:data:`_CARRIED`...). ``frames``: the carried fit's window
     and every frame since; ``A, rhs``: their ray sums, over ``summed`` frames (-1: none yet), to
     which the frames since are added."""
-    seen = False
-    for m in range(xy.shape[0]):
-        if np.isfinite(xy[m, 0]) and np.isfinite(xy[m, 1]):
-            seen = True
-            break
+    seen = _sees_a_marker(xy)
     if write:
         _store(times, xys, rays, positions, slot, capacity, t, xy, R, p)
     if not seen:
