@@ -11,6 +11,7 @@ becomes the command.
 
 from __future__ import annotations
 
+import ctypes
 import enum
 from typing import Any
 
@@ -288,6 +289,10 @@ class QPSolver:
         # by eps / |H|, so it gets 100x tighter than eps (1e-8 left x 1e-6 from an active bound)
         self._options: dict[str, Any] = (
             {"eps_abs": 1e-2 * self.eps, "eps_rel": 0.0} if solver == "proxqp" else {})
+        # daqp's constraint rows (none: the box is its simple bounds) and their types (0:
+        # inequality), as qpsolvers builds them; daqp reads them and writes neither
+        self._no_rows = np.zeros((0, self.n))
+        self._sense = np.zeros(self.n, dtype=ctypes.c_int)
 
     def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
                     ) -> tuple[FloatArray | None, str]:
@@ -322,10 +327,25 @@ class QPSolver:
         # Scaled to max |H| = 1 (same minimiser): the backends' absolute tolerances then mean
         # the same for a weak task as for a strong one (ProxQP left x 5e-6 off an active bound
         # with H = 6e-6).
-        scale = 1.0 / max(float(np.max(np.abs(H))), 1e-300)
-        x = qpsolvers.solve_qp((0.5 * scale) * (H + H.T), scale * g, lb=lb, ub=ub,
-                               solver=self.solver, **self._options)
+        Hs, gs = np.empty_like(H), np.empty_like(g)
+        _scaled(H, g, Hs, gs)
+        if self.solver == "daqp":
+            return self._solve_daqp(Hs, gs, lb, ub)
+        x = qpsolvers.solve_qp(Hs, gs, lb=lb, ub=ub, solver=self.solver, **self._options)
         return x, "solved" if x is not None else "no solution"
+
+    def _solve_daqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
+                    ) -> tuple[FloatArray | None, str]:
+        """daqp called directly, with the arguments qpsolvers' daqp interface passes it for a
+        box (no constraint rows; the box as daqp's simple bounds, all inequalities): the same
+        solution, without the problem object and checks that cost 12 of qpsolvers' 19 µs per
+        call with six joints."""
+        import daqp  # (optional: in the daqp, test and bench extras)
+
+        x, _, exitflag, _ = daqp.solve(H, g, self._no_rows, ub, lb, self._sense)
+        if exitflag <= 0:
+            return None, f"no solution (daqp exit flag {exitflag})"
+        return x, "solved"
 
     @staticmethod
     def _bounded_least_squares(H: FloatArray, g: FloatArray, bounds: VelocityBounds
@@ -366,23 +386,18 @@ class QPSolver:
             return QPResult(bounds.rest_command(), QPStatus.FAILED, f"{type(exc).__name__}: {exc}")
         if detail is INTERIOR and x is not None:
             return QPResult(x, QPStatus.SOLVED, detail)  # within the bounds already
-        if x is None or x.shape != lb.shape or not all_finite(x):
+        out = np.empty_like(lb)
+        # (OSQP's answers are not polished: every closed-loop figure published was run on them)
+        verdict = _NON_FINITE if x is None or x.shape != lb.shape else _accept(
+            H, g, np.asarray(x, dtype=float), lb, ub, self._tol, self.solver != "osqp", out)
+        if verdict == _NON_FINITE:
             # An iterative backend may stall on an ill-conditioned H: solve the same box QP
             # exactly as a bounded least-squares problem before giving up.
             return self._exact_fallback(H, g, bounds, detail)
-        if (x < lb - self._tol).any() or (x > ub + self._tol).any():
+        if verdict == _OUT_OF_BOUNDS:
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}: solution out of bounds")
-        if self.solver != "osqp":
-            # One projected-gradient step of 1/trace(H) <= 1/λmax (H positive semi-definite, as
-            # task_cost makes it): it cannot raise the cost, and it puts a coordinate that an
-            # iterative backend left just off an active bound onto it (ProxQP: 1.04e-6 rad/s
-            # off, with g/H ~ 2e9). OSQP's answers are left as they are: every closed-loop
-            # figure published was run on them.
-            trace = float(np.trace(H))
-            if trace > 0:
-                x = x - (H @ x + g) / trace
-        return QPResult(bounds.clip(x), QPStatus.SOLVED, detail)
+        return QPResult(out, QPStatus.SOLVED, detail)
 
     def _exact_fallback(self, H: FloatArray, g: FloatArray, bounds: VelocityBounds,
                         detail: str) -> QPResult:
@@ -398,6 +413,58 @@ class QPSolver:
             return QPResult(bounds.rest_command(), QPStatus.FAILED,
                             f"{detail}; exact BVLS fallback not optimal")
         return QPResult(x, QPStatus.SOLVED, f"{detail}; exact BVLS fallback")
+
+
+#: :func:`_accept`'s verdicts on a backend's solution.
+_ACCEPTED, _NON_FINITE, _OUT_OF_BOUNDS = range(3)
+
+
+@numba.njit(cache=True)
+def _accept(H: FloatArray, g: FloatArray, x: FloatArray, lb: FloatArray, ub: FloatArray,
+            tol: float, polish: bool, out: FloatArray) -> int:
+    """A backend's solution x (n,) of the box QP ``H, g, lb, ub`` judged and finished in one
+    compiled call (eight numpy calls before): :data:`_NON_FINITE` if it is not finite,
+    :data:`_OUT_OF_BOUNDS` if it leaves the box by more than ``tol`` [rad/s], else
+    :data:`_ACCEPTED` with ``out`` the solution projected onto the box, after (``polish``) one
+    projected-gradient step of ``1/trace(H) <= 1/λmax`` (H positive semi-definite, as
+    :func:`task_cost` makes it): it cannot raise the cost, and it puts a coordinate that an
+    iterative backend left just off an active bound onto it (ProxQP: 1.04e-6 rad/s off, with
+    g/H ~ 2e9)."""
+    n = x.shape[0]
+    for j in range(n):
+        if not np.isfinite(x[j]):
+            return _NON_FINITE
+    for j in range(n):
+        if x[j] < lb[j] - tol or x[j] > ub[j] + tol:
+            return _OUT_OF_BOUNDS
+    trace = 0.0
+    for j in range(n):
+        trace += H[j, j]
+    for i in range(n):
+        v = x[i]
+        if polish and trace > 0:
+            acc = 0.0  # (H x)_i
+            for j in range(n):
+                acc += H[i, j] * x[j]
+            v -= (acc + g[i]) / trace
+        out[i] = min(max(v, lb[i]), ub[i])
+    return _ACCEPTED
+
+
+@numba.njit(cache=True)
+def _scaled(H: FloatArray, g: FloatArray, Hs: FloatArray, gs: FloatArray) -> None:
+    """``Hs = s (H + Hᵀ) / 2`` and ``gs = s g`` with ``s = 1 / max |H|``: the same minimiser,
+    with max |Hs| = 1; compiled (the numpy expression's bits)."""
+    big = 0.0
+    for a in range(H.shape[0]):
+        for b in range(H.shape[1]):
+            big = max(big, abs(H[a, b]))
+    scale = 1.0 / max(big, 1e-300)
+    half = 0.5 * scale
+    for a in range(H.shape[0]):
+        gs[a] = scale * g[a]
+        for b in range(H.shape[1]):
+            Hs[a, b] = half * (H[a, b] + H[b, a])
 
 
 def _is_optimal(H: FloatArray, g: FloatArray, x: FloatArray, bounds: VelocityBounds,

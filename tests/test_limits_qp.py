@@ -410,6 +410,44 @@ def test_qp_command_respects_every_bound_and_is_finite(solver: str, interior: bo
         assert_optimal(prob, res.qdot)
 
 
+@settings(max_examples=100, deadline=None)
+@given(prob=qp_problems())
+def test_daqp_called_directly_answers_as_through_qpsolvers(prob: QPProblem) -> None:
+    """armservo.qp calls daqp itself, with the arguments qpsolvers' daqp interface would pass:
+    the same solution to the bit, and the same finishing (the bound check, one projected-
+    gradient step and the clip, compiled) as the numpy expressions it replaced."""
+    pytest.importorskip("daqp")
+    H, g, lb, ub = prob.H, prob.g, prob.bounds.lb, prob.bounds.ub
+    res = persistent_solver("daqp", len(g), interior=False).solve(H, g, prob.bounds)
+    scale = 1.0 / max(float(np.max(np.abs(H))), 1e-300)
+    x = qpsolvers.solve_qp((0.5 * scale) * (H + H.T), scale * g, lb=lb, ub=ub, solver="daqp")
+    raw, _ = persistent_solver("daqp", len(g), interior=False)._solve_box(H, g, lb, ub)
+    assert (raw is None) is (x is None)
+    if x is not None:
+        np.testing.assert_array_equal(raw, x)
+    if x is None or not np.all(np.isfinite(x)):
+        assert res.detail != "solved"  # (the exact fallback's, or a failure)
+        return
+    if (x < lb - 1e-6).any() or (x > ub + 1e-6).any():
+        assert res.status is QPStatus.FAILED and "out of bounds" in res.detail
+        return
+    trace = float(np.trace(H))
+    expected = prob.bounds.clip(x - (H @ x + g) / trace if trace > 0 else x)
+    assert res.status is QPStatus.SOLVED and res.detail == "solved"
+    # (H @ x: BLAS's order of the sums against the kernel's loops)
+    np.testing.assert_allclose(res.qdot, expected, rtol=1e-14, atol=1e-14 * float(np.max(np.abs(x))))
+
+
+def test_daqp_without_a_solution_says_its_exit_flag() -> None:
+    """An infeasible box (lb > ub: only ever a caller's) is no solution from daqp: its exit
+    flag is in the detail, and the command is the exact fallback's or the rest command."""
+    pytest.importorskip("daqp")
+    H, g = np.eye(2), np.array([1.0, -1.0])
+    res = QPSolver(2, "daqp", interior=False).solve(
+        H, g, VelocityBounds(np.array([0.5, 0.0]), np.array([0.2, 1.0])))
+    assert "daqp exit flag -1" in res.detail and np.all(np.isfinite(res.qdot))
+
+
 @pytest.mark.parametrize("interior", [True, False])
 @pytest.mark.parametrize("solver", SOLVERS)
 @settings(max_examples=60, deadline=None)
@@ -439,7 +477,9 @@ def test_interior_minimiser_skips_the_backend(solver: str, monkeypatch: pytest.M
     import osqp
 
     monkeypatch.setattr(osqp.OSQP, "solve", _raise)
-    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", _raise)
+    for backend in SOLVERS:
+        if backend != "osqp":
+            inject_backend(monkeypatch, backend, _raise)
     H = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]])
     g = np.array([1.0, -2.0, 0.5])
     x_star = np.linalg.solve(H, -g)
@@ -466,12 +506,12 @@ def test_a_backend_answer_just_off_an_active_bound_is_put_on_it(
     that is optimal already stays as it is."""
     H, g = np.array([[0.00110948]]), np.array([2490950.40377219])
     box = VelocityBounds(np.array([-0.11666844]), np.array([0.0]))
-    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", lambda *a, **k: box.lb + 1.04e-6)
+    inject_backend(monkeypatch, solver, lambda *a, **k: box.lb + 1.04e-6)
     res = QPSolver(1, solver, interior=False).solve(H, g, box)
     assert res.status is QPStatus.SOLVED and res.qdot[0] == box.lb[0]
     H2 = np.array([[2.0, 0.5], [0.5, 1.0]])
     x_star = np.linalg.solve(H2, -np.array([1.0, -2.0]))
-    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", lambda *a, **k: x_star.copy())
+    inject_backend(monkeypatch, solver, lambda *a, **k: x_star.copy())
     res = QPSolver(2, solver, interior=False).solve(H2, np.array([1.0, -2.0]),
                                                     VelocityBounds(x_star - 1, x_star + 1))
     np.testing.assert_allclose(res.qdot, x_star, rtol=1e-15, atol=1e-15)
@@ -584,6 +624,22 @@ OSQP_INJECTIONS = {
 OPTIMUM = np.array([0.3, 1.0, -0.5, -0.2])  # argmin of ½|x|² + G4·x over BOUNDS
 
 
+def inject_backend(monkeypatch: pytest.MonkeyPatch, solver: str, answer: Any) -> None:
+    """Make the backend ``solver`` (not OSQP) answer ``answer(*args)`` (a vector, None for no
+    solution, or an exception raised): daqp, which armservo.qp calls directly, in daqp's
+    convention; the others through qpsolvers."""
+    if solver != "daqp":
+        monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", answer)
+        return
+    import daqp
+
+    def solve(*args: Any, **kwargs: Any) -> Any:
+        x = answer(*args)
+        return (np.zeros(0), 0.0, -1, {}) if x is None else (x, 0.0, 1, {})
+
+    monkeypatch.setattr(daqp, "solve", solve)
+
+
 def break_exact_fallback(monkeypatch: pytest.MonkeyPatch,
                          error: type[Exception] = ValueError) -> None:
     """Make armservo.qp's exact fallback (scipy's lsq_linear) fail too, if it has one."""
@@ -673,7 +729,7 @@ QPSOLVERS_BACKENDS = [s for s in SOLVERS if s != "osqp"]
 def test_qpsolvers_backend_failure_never_becomes_the_command(
         solver: str, injection: str, monkeypatch: pytest.MonkeyPatch) -> None:
     s = QPSolver(4, solver)
-    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", QPSOLVERS_INJECTIONS[injection])
+    inject_backend(monkeypatch, solver, QPSOLVERS_INJECTIONS[injection])
     assert_never_the_bad_answer(s.solve(H4, G4, BOUNDS))
     monkeypatch.undo()
     res = s.solve(H4, G4, BOUNDS)
@@ -686,7 +742,7 @@ def test_qpsolvers_backend_failure_never_becomes_the_command(
 def test_qpsolvers_backend_failure_gives_the_rest_command(
         solver: str, injection: str, monkeypatch: pytest.MonkeyPatch) -> None:
     s = QPSolver(4, solver)
-    monkeypatch.setattr(armservo.qp.qpsolvers, "solve_qp", QPSOLVERS_INJECTIONS[injection])
+    inject_backend(monkeypatch, solver, QPSOLVERS_INJECTIONS[injection])
     break_exact_fallback(monkeypatch)
     res = s.solve(H4, G4, BOUNDS)
     assert res.status is QPStatus.FAILED
