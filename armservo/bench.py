@@ -19,10 +19,15 @@ Interleaved with the timed steps, in blocks of :data:`PINK_BLOCK` ticks,
 <https://github.com/stephane-caron/pink>`_ (``pink.solve_ik`` with one frame task) on exactly
 the same reduced Pinocchio model and QP backend, the reference our full step is held to
 (:data:`TARGETS`); both thus see the same machine load, which on a shared machine drifts by
-more than the targets' margins within a run. The classic law (``armservo bench --laws classic``)
-keeps no traces: its step is the floor of the others, the cost of everything but the traces
-and the trajectory error (input checks, kinematics, bounds, QP, output). pink is optional:
-``pip install -e ".[bench]"``.
+more than the targets' margins within a run. Both are timed under the same two conditions
+(:data:`CONDITIONS`): ``loop``, each step or tick after a simulated camera frame (ours as it
+runs; pink's after the same work for a second camera), and ``alone``, back to back (ours on
+a replay of the run's frames). After a simulated frame, pink's tick took 1.15x as long as
+back to back and our step 1.1-1.4x: a ratio of ours in the loop to pink's alone, as this
+bench reported before, mixed the steps' costs with how each was timed. The classic law
+(``armservo bench --laws classic``) keeps no traces: its step is the floor of the others, the
+cost of everything but the traces and the trajectory error (input checks, kinematics, bounds,
+QP, output). pink is optional: ``pip install -e ".[bench]"``.
 
 Speed claims come from here, never from timed assertions in tests.
 """
@@ -87,6 +92,11 @@ INSTALL_HINT = 'pip install -e ".[bench]"'
 #: long enough that neither side's caches are the other's (one tick each in turn made both
 #: steps 1.7-1.8x slower than alone).
 PINK_BLOCK = 25
+#: The conditions both sides are timed under, each against the other's under the same one:
+#: ``loop``, each step after a simulated camera frame (``World.observe``; the servo's as it
+#: runs, pink's after the same call for a second camera), and ``alone``, back to back (the
+#: servo's on a replay of the run's frames, pink's ticks in a row).
+CONDITIONS = ("loop", "alone")
 
 Stats = tuple[float, float, float, float]
 
@@ -133,9 +143,11 @@ class BenchResult:
     of them with the frames since folded in), ``start_s`` the
     simulated time [s] at which timing started, ``held`` whether the goal regime found the
     desired view held (False: it timed after :data:`GOAL_WAIT_S` anyway; True in the approach
-    regime), ``pink`` the pink reference timed in blocks between this case's steps (None
-    without one). :attr:`qp_backend` counts the solves that needed the backend (the others had
-    their unconstrained minimiser within the bounds)."""
+    regime), ``pink`` and ``pink_alone`` the pink references timed in blocks between this
+    case's steps in the ``loop`` and in the ``alone`` condition (:data:`CONDITIONS`; None
+    without them). ``stats["step"]`` is the step in the loop, ``stats["step_alone"]`` alone.
+    :attr:`qp_backend` counts the solves that needed the backend (the others had their
+    unconstrained minimiser within the bounds)."""
 
     case: BenchCase
     ticks: int
@@ -147,6 +159,7 @@ class BenchResult:
     pink: PinkResult | None = None
     held: bool = True
     folded: int = 0
+    pink_alone: PinkResult | None = None
 
     @property
     def qp_backend(self) -> int:
@@ -161,7 +174,8 @@ class BenchResult:
                 "qp_backend": self.qp_backend, "carried": self.carried,
                 "folded": self.folded, "start_s": self.start_s,
                 "held": self.held,
-                "pink": None if self.pink is None else self.pink.as_dict()}
+                "pink": None if self.pink is None else self.pink.as_dict(),
+                "pink_alone": None if self.pink_alone is None else self.pink_alone.as_dict()}
 
 
 @dataclass(frozen=True)
@@ -175,6 +189,7 @@ class PinkResult:
         failures: timed ticks where ``solve_ik`` raised (the arm then holds still).
         final_error: norm of the frame task's error after the last tick [m, rad mixed].
         pink_version: version of the installed pin-pink.
+        condition: how its ticks were timed (:data:`CONDITIONS`).
     """
 
     robot: str
@@ -184,13 +199,14 @@ class PinkResult:
     failures: int
     final_error: float
     pink_version: str
+    condition: str = "loop"
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {"robot": self.robot, "solver": self.solver, "ticks": self.ticks,
                 "stats_ms": {k: list(v) for k, v in self.stats.items()},
                 "failures": self.failures, "final_error": self.final_error,
-                "pink_version": self.pink_version}
+                "pink_version": self.pink_version, "condition": self.condition}
 
 
 @dataclass(frozen=True)
@@ -198,9 +214,13 @@ class Comparison:
     """One case against the pink reference of the same robot and backend.
 
     Attributes:
-        ratio: our full-step median over pink's step median [-].
+        ours_ms, pink_ms: the step medians [ms] in the ``loop`` condition (:data:`CONDITIONS`).
+        ratio: our full-step median over pink's step median [-], in the loop.
         target: the ratio not to exceed (:data:`TARGETS`), None when only reported.
-        passed: ``ratio <= target``, None without a target.
+        passed: every ratio measured within the target (in the loop, and alone where both
+            were timed alone), None without a target.
+        ours_alone_ms, pink_alone_ms, ratio_alone: the same, back to back (None when pink was
+            not timed alone).
     """
 
     case: BenchCase
@@ -209,12 +229,16 @@ class Comparison:
     ratio: float
     target: float | None
     passed: bool | None
+    ours_alone_ms: float | None = None
+    pink_alone_ms: float | None = None
+    ratio_alone: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-friendly dict."""
         return {"case": asdict(self.case), "ours_step_median_ms": self.ours_ms,
                 "pink_step_median_ms": self.pink_ms, "ratio": self.ratio, "target": self.target,
-                "passed": self.passed}
+                "passed": self.passed, "ours_alone_step_median_ms": self.ours_alone_ms,
+                "pink_alone_step_median_ms": self.pink_alone_ms, "ratio_alone": self.ratio_alone}
 
 
 @dataclass(frozen=True)
@@ -307,17 +331,22 @@ def _stats(seconds: Sequence[float]) -> Stats:
 
 
 def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
-             pink: PinkReference | None = None) -> BenchResult:
+             pink: PinkReference | None = None, pink_alone: PinkReference | None = None
+             ) -> BenchResult:
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
-    The full step is timed in the closed loop as it runs, with nothing else installed; with
-    ``pink``, as many ticks of that reference are timed, in blocks of :data:`PINK_BLOCK`
-    between blocks of steps (``BenchResult.pink``). The
-    stages are timed on a replay: a second servo, built the same way, is fed the recorded
-    frames ``(t, q, pixels)`` with the timing wrappers installed (they cost tens of µs per
-    tick, which the step's own figure must not carry). The servo is deterministic, so the
-    replay takes every decision the run took; its commands are checked to match the run's
-    (within :data:`REPLAY_ATOL`).
+    The full step is timed in the closed loop as it runs, with nothing else installed, each
+    step after the world simulated its frame (``stats["step"]``: the ``loop`` condition of
+    :data:`CONDITIONS`); with ``pink``, as many ticks of that reference are timed, in blocks of
+    :data:`PINK_BLOCK` between blocks of steps, each tick after the same simulation of a
+    second camera, at the run's time and posture (``BenchResult.pink``). The stages are timed on
+    a replay: a second servo, built the same way, is fed the recorded frames ``(t, q,
+    pixels)`` with the timing wrappers installed (they cost tens of µs per tick, which the
+    step's own figure must not carry). The servo is deterministic, so the replay takes every
+    decision the run took; its commands are checked to match the run's (within
+    :data:`REPLAY_ATOL`). A third servo replays the frames unwrapped, back to back
+    (``stats["step_alone"]``: the ``alone`` condition), with ``pink_alone``'s ticks timed in
+    blocks between its blocks, back to back too (``BenchResult.pink_alone``).
 
     Args:
         case: robot, law, marker count, trajectory window [rev], QP backend, carried fits
@@ -337,7 +366,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             15-25 cm, 20-45°): from the far start, without the servo's camera speed limit, it
             lost the UR5's markers within 1.4 s even on a still target (up to 1 m/s of camera
             speed, near the wrist singularity).
-        pink: the reference to interleave with the timed steps (warmed up by the caller).
+        pink, pink_alone: the references to interleave with the timed steps in the loop and
+            alone (warmed up by the caller).
 
     Raises:
         RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
@@ -356,6 +386,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
 
     servo = make_servo()
     world = sc.world(noise_px=0.5, seed=0)
+    shadow = sc.world(noise_px=0.5, seed=1)  # (pink's frames: the run's noise left alone)
     q = sc.q_start.copy()
     fps = 1.0 / servo.dt
     approach = case.regime == "approach"
@@ -378,7 +409,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             steps.append(time.perf_counter() - t0)
             commands.append(out.qdot)
             if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
-                for _ in range(len(steps) - (len(pink.updates) - pink_from)):
+                for tb, qb, _ in frames[len(frames) - (len(steps) - (len(pink.updates) - pink_from)):]:
+                    shadow.observe(tb, qb)
                     pink.tick()
             if approach:
                 held = held + 1 if out.image_error_px < GOAL_PX else 0
@@ -416,11 +448,28 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         carried += out.info.get("refitted") is False
         folded += out.info.get("folded") is True
 
+    alone = make_servo()
+    alone_steps: list[float] = []
+    alone_from = len(pink_alone.updates) if pink_alone is not None else 0
+    for j, (t, qj, px) in enumerate(frames):
+        if j < start:
+            alone.step(t, qj, px)
+            continue
+        t0 = time.perf_counter()
+        alone.step(t, qj, px)
+        alone_steps.append(time.perf_counter() - t0)
+        if pink_alone is not None and (len(alone_steps) % PINK_BLOCK == 0
+                                       or len(alone_steps) == len(steps)):
+            for _ in range(len(alone_steps) - (len(pink_alone.updates) - alone_from)):
+                pink_alone.tick()
+
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
-    stats = {"step": _stats(steps)} | {s: _stats(per_stage[s]) for s in STAGES}
+    stats = {"step": _stats(steps), "step_alone": _stats(alone_steps)} \
+        | {s: _stats(per_stage[s]) for s in STAGES}
     return BenchResult(case, len(steps), stats, failed, dict(details), carried, start * servo.dt,
-                       None if pink is None else pink.result(pink_from), goal_held, folded)
+                       None if pink is None else pink.result(pink_from), goal_held, folded,
+                       None if pink_alone is None else pink_alone.result(alone_from))
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -448,6 +497,7 @@ class PinkReference:
         offset_m: target's distance from the home camera position [m].
         offset_deg: target's rotation from the home camera orientation [deg].
         orbit_rate: turning rate of the offset's direction [rad/s].
+        condition: how the caller times its ticks (:data:`CONDITIONS`), a label for its results.
 
     Attributes:
         updates, solves: durations [s] of ``configuration.update`` and ``pink.solve_ik`` of
@@ -461,14 +511,17 @@ class PinkReference:
     """
 
     def __init__(self, robot: str = "panda", solver: str = "osqp", *, dt: float = DT,
-                 offset_m: float = 0.10, offset_deg: float = 5.0, orbit_rate: float = 1.0) -> None:
+                 offset_m: float = 0.10, offset_deg: float = 5.0, orbit_rate: float = 1.0,
+                 condition: str = "loop") -> None:
         pink = _import_pink()
         from pink.tasks import FrameTask
 
         if solver not in qpsolvers.available_solvers:
             raise ValueError(f"QP solver {solver!r} is not available in qpsolvers; "
                              f"installed: {', '.join(sorted(qpsolvers.available_solvers))}")
-        self.robot, self.solver, self.dt = robot, solver, dt
+        if condition not in CONDITIONS:
+            raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+        self.robot, self.solver, self.dt, self.condition = robot, solver, dt, condition
         self._pink = pink
         arm = Arm.from_robot(robot)
         self._model = arm.model
@@ -538,7 +591,7 @@ class PinkReference:
         steps = [a + b for a, b in zip(updates, solves, strict=True)]
         stats = {"step": _stats(steps), "update": _stats(updates), "solve_ik": _stats(solves)}
         return PinkResult(self.robot, self.solver, len(updates), stats, sum(self.failed[since:]),
-                          error, str(getattr(self._pink, "__version__", "?")))
+                          error, str(getattr(self._pink, "__version__", "?")), self.condition)
 
 
 def pink_reference(robot: str = "panda", solver: str = "osqp", ticks: int = 300, *,
@@ -582,20 +635,31 @@ def pink_reference(robot: str = "panda", solver: str = "osqp", ticks: int = 300,
 
 
 def compare_to_pink(results: Sequence[BenchResult], pink: Sequence[PinkResult]) -> list[Comparison]:
-    """Each case against the pink reference timed between its own steps (``BenchResult.pink``),
-    else the one of its robot and backend in ``pink`` (cases with neither are left out)."""
-    ref = {(p.robot, p.solver): p for p in pink}
+    """Each case against the pink references timed between its own steps (``BenchResult.pink``
+    and ``pink_alone``), else those of its robot, backend and condition in ``pink`` (cases
+    without one in the loop are left out; alone, the ratio is then None)."""
+    ref = {(p.robot, p.solver, p.condition): p for p in pink}
+
+    def ratio(ours: float, theirs: float) -> float:
+        return ours / theirs if theirs > 0 else math.inf
+
     out = []
     for r in results:
-        p = r.pink if r.pink is not None else ref.get((r.case.robot, r.case.solver))
+        key = (r.case.robot, r.case.solver)
+        p = r.pink if r.pink is not None else ref.get((*key, "loop"))
         if p is None:
             continue
         ours, theirs = r.stats["step"][0], p.stats["step"][0]
-        ratio = ours / theirs if theirs > 0 else math.inf
+        a = r.pink_alone if r.pink_alone is not None else ref.get((*key, "alone"))
+        alone = r.stats.get("step_alone")
+        ours_a, theirs_a = (alone[0], a.stats["step"][0]) if a is not None and alone else (None, None)
+        ratio_a = None if ours_a is None or theirs_a is None else ratio(ours_a, theirs_a)
         # the targets are the full trace step's; the classic law's is only the floor
         target = TARGETS.get(r.case.solver) if r.case.traces else None
-        out.append(Comparison(r.case, ours, theirs, ratio, target,
-                              None if target is None else ratio <= target))
+        passed = None if target is None else ratio(ours, theirs) <= target \
+            and (ratio_a is None or ratio_a <= target)
+        out.append(Comparison(r.case, ours, theirs, ratio(ours, theirs), target, passed, ours_a,
+                              theirs_a, ratio_a))
     return out
 
 
@@ -617,7 +681,7 @@ def format_table(results: Sequence[BenchResult]) -> str:
     """Markdown table, one row per case: the step's median / p90 / p99 and each stage's mean
     per tick [ms]."""
     head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "carry", "step median",
-            "p90", "p99", "mean", *STAGES, "carried", "folded", "QP backend", "QP failed"]
+            "p90", "p99", "mean", "alone", *STAGES, "carried", "folded", "QP backend", "QP failed"]
     rows = []
     for r in results:
         c = r.case
@@ -627,14 +691,17 @@ def format_table(results: Sequence[BenchResult]) -> str:
         rows.append([c.robot, c.law, str(c.markers), window, c.solver,
                      c.regime if r.held else f"{c.regime}, not held", carry,
                      f"{m:.2f}", f"{p90:.2f}", f"{p99:.2f}", f"{mean:.2f}",
+                     f"{r.stats['step_alone'][0]:.2f}" if "step_alone" in r.stats else "-",
                      *(f"{r.stats[s][3]:.3f}" for s in STAGES), f"{r.carried}/{r.ticks}",
                      f"{r.folded}/{r.ticks}",
                      f"{r.qp_backend}/{sum(r.qp_detail.values())}",
                      f"{r.qp_failed}/{sum(r.qp_detail.values())}"])
-    return ("Servo step [ms]: median / p90 / p99 / mean of the full step; stage "
-            "columns are means per tick (the ω search and the refits run every few ticks when "
-            "the fit is carried: amortised; carried_frame: the one compiled call of a frame "
-            "for the carried fit, its push, carry or fold; fold: folds outside it); regime: "
+    return ("Servo step [ms]: median / p90 / p99 / mean of the full step as it runs (each "
+            "step after the world simulated its frame); alone: its median on a replay of the "
+            "same frames, back to back; stage columns are means per tick (the ω search and "
+            "the refits run every few ticks when the fit is carried: amortised; "
+            "carried_frame: the one compiled call of a frame for the carried fit, its push, "
+            "carry or fold; fold: folds outside it); regime: "
             "approach (timed from the first tick the servo acts until the view is held: the "
             "arm converging) or goal (timed once the "
             "desired view is held); carried: ticks whose fit was carried, not refitted, out "
@@ -649,24 +716,30 @@ def format_table(results: Sequence[BenchResult]) -> str:
 
 def format_pink_table(pink: Sequence[PinkResult]) -> str:
     """Markdown table of the pink references [ms]."""
-    head = ["robot", "solver", "step median", "p90", "p99", "update", "solve_ik", "failed ticks"]
+    head = ["robot", "solver", "timed", "step median", "p90", "p99", "update", "solve_ik",
+            "failed ticks"]
     rows = []
     for p in pink:
         m, p90, p99, _ = p.stats["step"]
-        rows.append([p.robot, p.solver, f"{m:.3f}", f"{p90:.3f}", f"{p99:.3f}",
+        rows.append([p.robot, p.solver, p.condition, f"{m:.3f}", f"{p90:.3f}", f"{p99:.3f}",
                      f"{p.stats['update'][3]:.3f}", f"{p.stats['solve_ik'][3]:.3f}",
                      f"{p.failures}/{p.ticks}"])
     version = pink[0].pink_version if pink else "?"
     return (f"pink {version} reference [ms]: configuration.update + pink.solve_ik, one FrameTask "
             "on the camera frame, default limits (update and solve_ik columns are means; the "
-            "ticks interleaved with every case of the robot and backend, pooled).\n"
-            + _markdown(head, rows, right=2))
+            "ticks interleaved with every case of the robot and backend, pooled; timed: loop, "
+            "each tick after a simulated camera frame, or alone, back to back).\n"
+            + _markdown(head, rows, right=3))
 
 
 def format_comparison(comparisons: Sequence[Comparison]) -> str:
     """The "vs pink" section: ratio of medians per case, its target and PASS / MISS."""
     head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "ours", "pink",
-            "ratio", "target", "result"]
+            "ratio", "ours alone", "pink alone", "ratio alone", "target", "result"]
+
+    def cell(v: float | None, digits: int) -> str:
+        return "-" if v is None else f"{v:.{digits}f}"
+
     rows = []
     for c in comparisons:
         k = c.case
@@ -674,10 +747,13 @@ def format_comparison(comparisons: Sequence[Comparison]) -> str:
         result = "-" if c.passed is None else ("PASS" if c.passed else "MISS")
         rows.append([k.robot, k.law, str(k.markers), f"{k.window_revolutions:g}" if k.traces else "-",
                      k.solver, k.regime, f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}",
+                     cell(c.ours_alone_ms, 2), cell(c.pink_alone_ms, 3), cell(c.ratio_alone, 2),
                      target, result])
     return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend; "
-            "pink timed in blocks between blocks of the case's steps; the targets hold the "
-            "steps of the laws that keep traces, the classic law's is the floor)\n"
+            "pink timed in blocks between blocks of the case's steps, under the same "
+            "condition: ours, pink and ratio each after a simulated camera frame, the alone "
+            "columns back to back; PASS: both ratios within the target, which holds the "
+            "steps of the laws that keep traces; the classic law's is the floor)\n"
             + _markdown(head, rows, right=6))
 
 
@@ -693,12 +769,13 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
               progress: Callable[[BenchResult], None] | None = None, *, pink: bool = True,
               pink_progress: Callable[[PinkResult], None] | None = None,
               skipped: Sequence[str] = (), pink_warmup: int = 60) -> BenchReport:
-    """Run every case, with (``pink=True``) the pink reference of its robot and backend timed
-    in blocks between its steps (see :func:`run_case`).
+    """Run every case, with (``pink=True``) the pink references of its robot and backend timed
+    in blocks between its steps, in the loop and alone (see :func:`run_case`).
 
-    Each reference (one per robot and backend, warmed up by ``pink_warmup`` untimed ticks) is
-    shared by that robot's and backend's cases; each case is compared with the reference
-    ticks interleaved with its own, and the report's ``pink`` pools all of them.
+    Each pair of references (one per robot and backend, each warmed up by ``pink_warmup``
+    untimed ticks) is shared by that robot's and backend's cases; each case is compared with
+    the reference ticks interleaved with its own, and the report's ``pink`` pools all of them,
+    per condition.
 
     Args:
         cases: the cases; their backends must be installed (see :func:`split_solvers`).
@@ -712,7 +789,7 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
     Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do.
     """
     notes = list(skipped)
-    references: dict[tuple[str, str], PinkReference] = {}
+    references: dict[tuple[str, str], tuple[PinkReference, PinkReference]] = {}
     if pink:
         try:
             _import_pink()
@@ -722,18 +799,21 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
     with single_threaded_blas():
         results = []
         for case in cases:
-            ref = None
+            loop = alone = None
             if pink:
-                ref = references.get((case.robot, case.solver))
-                if ref is None:
-                    ref = references[case.robot, case.solver] = PinkReference(case.robot, case.solver)
-                    for _ in range(pink_warmup):
-                        ref.tick(record=False)
-            res = run_case(case, ticks, pink=ref)
+                if (case.robot, case.solver) not in references:
+                    new = (PinkReference(case.robot, case.solver, condition="loop"),
+                           PinkReference(case.robot, case.solver, condition="alone"))
+                    for ref in new:
+                        for _ in range(pink_warmup):
+                            ref.tick(record=False)
+                    references[case.robot, case.solver] = new
+                loop, alone = references[case.robot, case.solver]
+            res = run_case(case, ticks, pink=loop, pink_alone=alone)
             results.append(res)
             if progress is not None:
                 progress(res)
-    refs = [r.result() for r in references.values() if r.updates]
+    refs = [r.result() for pair in references.values() for r in pair if r.updates]
     if pink_progress is not None:
         for p in refs:
             pink_progress(p)

@@ -181,13 +181,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     def progress(res: BenchResult) -> None:
         c, (med, p90, p99, _) = res.case, res.stats["step"]
         ref = "" if res.pink is None else f" (pink between them: {res.pink.stats['step'][0]:.3f} ms)"
+        if res.pink_alone is not None:
+            ref += (f"; alone {res.stats['step_alone'][0]:.2f} ms (pink alone "
+                    f"{res.pink_alone.stats['step'][0]:.3f} ms)")
         print(f"  {c.robot} {c.markers} markers, window {c.window_revolutions:g} rev, {c.solver}, "
               f"{c.regime}: step median {med:.2f} ms, p90 {p90:.2f} ms, p99 {p99:.2f} ms{ref}",
               flush=True)
 
     def pink_progress(ref: PinkResult) -> None:
         med, p90, p99, _ = ref.stats["step"]
-        print(f"  pink reference {ref.robot}, {ref.solver}, all its ticks: step median {med:.3f} ms, "
+        print(f"  pink reference {ref.robot}, {ref.solver}, {ref.condition}, all its ticks: step "
+              f"median {med:.3f} ms, "
               f"p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
 
     report = run_bench(cases, args.ticks, args.json, progress, pink=not args.no_pink,

@@ -42,11 +42,12 @@ def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def _fake_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
-               pink: bench_mod.PinkReference | None = None) -> BenchResult:
+               pink: bench_mod.PinkReference | None = None,
+               pink_alone: bench_mod.PinkReference | None = None) -> BenchResult:
     """Stand-in for :func:`run_case` where only the reporting is under test (no servo run)."""
     s = (1.0, 1.5, 2.0, 1.1)
-    return BenchResult(case, ticks, {"step": s} | {k: (0.1, 0.1, 0.1, 0.1) for k in STAGES}, 0,
-                       {"solved": ticks})
+    return BenchResult(case, ticks, {"step": s, "step_alone": (0.8, 1.2, 1.6, 0.9)}
+                       | {k: (0.1, 0.1, 0.1, 0.1) for k in STAGES}, 0, {"solved": ticks})
 
 
 @pytest.fixture
@@ -56,7 +57,7 @@ def fake_cases(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def test_run_case_reports_every_stage() -> None:
     res = run_case(BenchCase("panda", markers=5), ticks=20)
-    assert res.ticks == 20 and set(res.stats) == {"step", *STAGES}
+    assert res.ticks == 20 and set(res.stats) == {"step", "step_alone", *STAGES}
     for med, p90, p99, mean in res.stats.values():
         assert 0.0 <= med <= p90 <= p99 and mean >= 0.0
     # the stages happen inside the step (timed on the replay, with the wrappers' overhead and
@@ -67,7 +68,7 @@ def test_run_case_reports_every_stage() -> None:
     assert 0 < sum(res.qp_detail.values()) <= 20 and 0 <= res.qp_failed <= sum(res.qp_detail.values())
     table = format_table([res])
     assert "| panda | phase | 5 " in table.replace("  ", " ").replace("  ", " ")
-    assert "step median" in table and "QP failed" in table
+    assert "step median" in table and "QP failed" in table and "| alone |" in table
 
 
 def test_stages_come_from_a_replay_that_must_match_the_run(monkeypatch: pytest.MonkeyPatch
@@ -169,17 +170,30 @@ def test_pink_reference_reports_finite_positive_stats(solver: str) -> None:
 
 def test_pink_is_timed_between_the_steps_of_each_case() -> None:
     """Each case is compared with the pink ticks timed between its own steps (the same machine
-    load); the report's reference pools every tick of that robot and backend."""
+    load), in each condition: in the loop (each after a simulated camera frame) and alone
+    (back to back, against a replay of ours); the report's references pool every tick of that
+    robot, backend and condition."""
     pytest.importorskip("pink")
     cases = [BenchCase("panda", markers=4, regime="approach"),
              BenchCase("panda", markers=5, regime="approach")]
     report = run_bench(cases, ticks=12, pink_warmup=3)
-    [pooled] = report.pink
-    assert (pooled.robot, pooled.solver, pooled.ticks) == ("panda", "osqp", 24)
+    assert [(p.robot, p.solver, p.condition, p.ticks) for p in report.pink] == [
+        ("panda", "osqp", "loop", 24), ("panda", "osqp", "alone", 24)]
     for res, cmp in zip(report.results, report.comparisons, strict=True):
-        assert res.pink is not None and res.pink.ticks == 12
+        assert res.pink is not None and res.pink.ticks == 12 and res.pink.condition == "loop"
+        assert res.pink_alone is not None and res.pink_alone.ticks == 12
         assert cmp.pink_ms == res.pink.stats["step"][0] and cmp.case == res.case
+        assert cmp.ours_alone_ms == res.stats["step_alone"][0]
+        assert cmp.pink_alone_ms == res.pink_alone.stats["step"][0]
+        assert cmp.ratio_alone == pytest.approx(cmp.ours_alone_ms / cmp.pink_alone_ms)
         assert res.as_dict()["pink"]["ticks"] == 12
+        assert res.as_dict()["pink_alone"]["condition"] == "alone"
+    # pink's simulated frames come from a camera of their own: the run's are those it has
+    # without pink (the same decisions)
+    alone = run_case(cases[0], ticks=12)
+    assert (alone.carried, alone.folded, alone.qp_detail, alone.start_s) == (
+        report.results[0].carried, report.results[0].folded, report.results[0].qp_detail,
+        report.results[0].start_s)
     # the interleaved reference wins over a pooled one of the same robot and backend
     res = report.results[0]
     assert res.pink is not None
@@ -188,6 +202,8 @@ def test_pink_is_timed_between_the_steps_of_each_case() -> None:
     ref = bench_mod.PinkReference("panda", "osqp")
     with pytest.raises(ValueError, match="no pink tick recorded"):
         ref.result()
+    with pytest.raises(ValueError, match="unknown condition 'hot'; known: loop, alone"):
+        bench_mod.PinkReference("panda", "osqp", condition="hot")
     ref.tick(record=False)
     assert ref.updates == [] and ref.failed == []
 
@@ -211,9 +227,9 @@ def test_pink_missing_is_a_clear_skip(monkeypatch: pytest.MonkeyPatch) -> None:
         pink_reference("panda", "osqp", ticks=2)
 
 
-def _fake_pink(solver: str, step_ms: float) -> PinkResult:
+def _fake_pink(solver: str, step_ms: float, condition: str = "loop") -> PinkResult:
     s = (step_ms, step_ms, step_ms, step_ms)
-    return PinkResult("panda", solver, 10, {k: s for k in PINK_KEYS}, 0, 0.0, "test")
+    return PinkResult("panda", solver, 10, {k: s for k in PINK_KEYS}, 0, 0.0, "test", condition)
 
 
 def test_comparison_ratio_target_and_verdict() -> None:
@@ -222,11 +238,21 @@ def test_comparison_ratio_target_and_verdict() -> None:
     refs = [_fake_pink("osqp", ours / 0.4), _fake_pink("daqp", ours / 0.4)]
     [c] = compare_to_pink([res], refs)  # only the osqp case has a case of its own
     assert c.ratio == pytest.approx(0.4) and c.target == TARGETS["osqp"] and c.passed is True
+    assert c.ratio_alone is None and c.ours_alone_ms is None  # (no reference timed alone)
     [miss] = compare_to_pink([res], [_fake_pink("osqp", ours / 3.0)])
     assert miss.passed is False
     text = format_comparison([c, miss])
     assert "vs pink" in text and "PASS" in text and "MISS" in text and "<= 0.5" in text
     assert compare_to_pink([res], []) == []
+    # both conditions must be within the target: here the loop's ratio is, alone it is not
+    alone = res.stats["step_alone"][0]
+    [both] = compare_to_pink([res], [_fake_pink("osqp", ours / 0.4),
+                                     _fake_pink("osqp", alone / 0.6, "alone")])
+    assert both.ratio == pytest.approx(0.4) and both.ratio_alone == pytest.approx(0.6)
+    assert both.ours_alone_ms == alone and both.passed is False
+    [ok] = compare_to_pink([res], [_fake_pink("osqp", ours / 0.4),
+                                   _fake_pink("osqp", alone / 0.3, "alone")])
+    assert ok.passed is True and " 0.30 | <= 0.5 |   PASS |" in format_comparison([ok])
 
 
 def test_backend_without_target_is_reported_only() -> None:
@@ -253,11 +279,15 @@ def test_cli_bench_json_has_pink_and_ratios(tmp_path: Path, capsys: pytest.Captu
     data = json.loads(out.read_text())
     assert [c["case"]["solver"] for c in data["cases"]] == ["osqp"]
     assert data["cases"][0]["case"]["regime"] == "approach"
-    [ref] = data["pink"]
-    assert (ref["robot"], ref["solver"]) == ("panda", "osqp") and ref["stats_ms"]["step"][0] > 0
+    loop, alone = data["pink"]
+    assert (loop["robot"], loop["solver"], loop["condition"]) == ("panda", "osqp", "loop")
+    assert alone["condition"] == "alone" and loop["stats_ms"]["step"][0] > 0
     [cmp] = data["vs_pink"]
-    assert cmp["target"] == 0.5 and cmp["passed"] is (cmp["ratio"] <= 0.5)
+    assert cmp["target"] == 0.5
+    assert cmp["passed"] is (cmp["ratio"] <= 0.5 and cmp["ratio_alone"] <= 0.5)
     assert cmp["ratio"] == pytest.approx(cmp["ours_step_median_ms"] / cmp["pink_step_median_ms"])
+    assert cmp["ratio_alone"] == pytest.approx(cmp["ours_alone_step_median_ms"]
+                                               / cmp["pink_alone_step_median_ms"])
     assert data["targets"] == TARGETS and data["skipped"] == []
     text = capsys.readouterr().out
     assert "vs pink" in text and "pink reference" in text and "<= 0.5" in text
