@@ -22,9 +22,10 @@ the same reduced Pinocchio model and QP backend, the reference our full step is 
 more than the targets' margins within a run. Both are timed under the same two conditions
 (:data:`CONDITIONS`): ``loop``, each step or tick after a simulated camera frame (ours as it
 runs; pink's after the same work for a second camera), and ``alone``, back to back (ours on
-a replay of the run's frames). After a simulated frame, pink's tick took 1.15x as long as
-back to back and our step 1.1-1.4x: a ratio of ours in the loop to pink's alone, as this
-bench reported before, mixed the steps' costs with how each was timed. The classic law
+a replay of the run's frames). After a simulated frame our step's median took 1.21x as long
+as back to back and pink's 1.13x (the medians over the phase law's cases of three runs): a
+ratio of ours in the loop to pink's alone, as this bench reported before, mixed the steps'
+costs with how each was timed. The classic law
 (``armservo bench --laws classic``) keeps no traces: its step is the floor of the others, the
 cost of everything but the traces and the trajectory error (input checks, kinematics, bounds,
 QP, output). pink is optional: ``pip install -e ".[bench]"``.

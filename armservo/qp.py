@@ -5,8 +5,9 @@ Problem: ``min_q̇ ½ q̇ᵀ H q̇ + gᵀ q̇  s.t.  lb <= q̇ <= ub``. The serv
 the box it is an exact solution (the optimality conditions hold with no bound active) and one
 Cholesky solve gives it; only a box with active bounds goes to the backend. The default
 backend is OSQP in a persistent, warm-started workspace (set up once, ``update`` each tick); any
-installed ``qpsolvers`` backend can be selected by name. A failed or non-finite solution never
-becomes the command.
+installed ``qpsolvers`` backend can be selected by name (daqp is called directly, with the
+arguments qpsolvers' interface passes it). A failed or non-finite solution never becomes the
+command.
 """
 
 from __future__ import annotations
@@ -255,7 +256,8 @@ class QPSolver:
     Args:
         n: number of variables.
         solver: ``"osqp"`` (persistent warm-started workspace) or any name in
-            ``qpsolvers.available_solvers``.
+            ``qpsolvers.available_solvers`` (``"daqp"`` called directly: the same solution,
+            without qpsolvers' per-call problem checks).
         eps: absolute and relative tolerance of OSQP; ProxQP gets an absolute tolerance of
             ``eps / 100`` (at qpsolvers' defaults its answers left the bounds by up to ~1e-5,
             more than the 1e-6 a solution may violate them by).

@@ -10,7 +10,9 @@ would hold its last command meanwhile. :func:`warm_up` steps short simulated epi
 law in both modes, markers hidden for a second and a still target, so that the kernels the step
 calls have met their argument types before the loop starts; the types do not depend on the
 robot, the number of markers or the camera, so a Panda episode readies a UR5's or any arm's
-servo. ``tests/test_warmup.py`` checks, in a fresh process, that the benchmark's and the
+servo. The episodes solve their QPs with OSQP; a box QP with an active bound is also solved once
+with every other installed backend, whose answers go through kernels of their own.
+``tests/test_warmup.py`` checks, in a fresh process, that the benchmark's and the
 sweep's kinds of runs compile nothing more after it.
 """
 
@@ -21,6 +23,8 @@ import time
 import numpy as np
 
 from armservo.laws import LAWS
+from armservo.limits import VelocityBounds
+from armservo.qp import QPSolver, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
 
@@ -46,6 +50,16 @@ def _episode(law: str, mode: str, rate: float, markers: int = 16) -> None:
         q = sc.arm.integrate(q, servo.step(t, q, px).qdot, servo.dt)
 
 
+def _backends() -> None:
+    """One box QP with an active bound through every installed backend but OSQP (the
+    episodes'), with the arrays' types the servo passes."""
+    H, g = np.eye(2), np.array([1.0, -1.0])
+    bounds = VelocityBounds(np.full(2, -0.1), np.full(2, 0.1))
+    for name in available_solvers():
+        if name != "osqp":
+            QPSolver(2, name, interior=False).solve(H, g, bounds)
+
+
 def warm_up() -> float:
     """Step the episodes (see the module docstring); returns the wall time they took [s]: about
     40 s the first time after an install (compiling), 1-3 s once numba's cache holds the
@@ -55,4 +69,5 @@ def warm_up() -> float:
         for mode in ("continuous", "stop_and_go"):
             _episode(law, mode, 2.0)
     _episode("phase", "continuous", 0.0)  # a still target
+    _backends()
     return time.perf_counter() - t0
