@@ -410,9 +410,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             steps.append(time.perf_counter() - t0)
             commands.append(out.qdot)
             if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
-                for tb, qb, _ in frames[len(frames) - (len(steps) - (len(pink.updates) - pink_from)):]:
-                    shadow.observe(tb, qb)
-                    pink.tick()
+                done = len(pink.updates) - pink_from
+                _pink_block(pink, frames[start + done:], shadow)
             if approach:
                 held = held + 1 if out.image_error_px < GOAL_PX else 0
                 if held >= hold_ticks:  # at the goal: the approach ended where this began
@@ -461,8 +460,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         alone_steps.append(time.perf_counter() - t0)
         if pink_alone is not None and (len(alone_steps) % PINK_BLOCK == 0
                                        or len(alone_steps) == len(steps)):
-            for _ in range(len(alone_steps) - (len(pink_alone.updates) - alone_from)):
-                pink_alone.tick()
+            done = len(pink_alone.updates) - alone_from
+            _pink_block(pink_alone, frames[start + done:j + 1])
 
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
@@ -471,6 +470,17 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
     return BenchResult(case, len(steps), stats, failed, dict(details), carried, start * servo.dt,
                        None if pink is None else pink.result(pink_from), goal_held, folded,
                        None if pink_alone is None else pink_alone.result(alone_from))
+
+
+def _pink_block(ref: PinkReference, frames: Sequence[tuple[float, Any, Any]],
+                shadow: Any = None) -> None:
+    """One timed tick of ``ref`` per frame ``(t, q, pixels)`` of the steps timed since its last
+    block: each after ``shadow`` (a world) simulated that frame for a camera of its own (the
+    ``loop`` condition), else back to back (``alone``)."""
+    for t, q, _ in frames:
+        if shadow is not None:
+            shadow.observe(t, q)
+        ref.tick()
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -651,16 +661,17 @@ def compare_to_pink(results: Sequence[BenchResult], pink: Sequence[PinkResult]) 
         if p is None:
             continue
         ours, theirs = r.stats["step"][0], p.stats["step"][0]
+        ratio_loop = ratio(ours, theirs)
         a = r.pink_alone if r.pink_alone is not None else ref.get((*key, "alone"))
         alone = r.stats.get("step_alone")
         ours_a, theirs_a = (alone[0], a.stats["step"][0]) if a is not None and alone else (None, None)
         ratio_a = None if ours_a is None or theirs_a is None else ratio(ours_a, theirs_a)
         # the targets are the full trace step's; the classic law's is only the floor
         target = TARGETS.get(r.case.solver) if r.case.traces else None
-        passed = None if target is None else ratio(ours, theirs) <= target \
+        passed = None if target is None else ratio_loop <= target \
             and (ratio_a is None or ratio_a <= target)
-        out.append(Comparison(r.case, ours, theirs, ratio(ours, theirs), target, passed, ours_a,
-                              theirs_a, ratio_a))
+        out.append(Comparison(r.case, ours, theirs, ratio_loop, target, passed, ours_a, theirs_a,
+                              ratio_a))
     return out
 
 
