@@ -329,7 +329,7 @@ class QPSolver:
         # Scaled to max |H| = 1 (same minimiser): the backends' absolute tolerances then mean
         # the same for a weak task as for a strong one (ProxQP left x 5e-6 off an active bound
         # with H = 6e-6).
-        Hs, gs = np.empty_like(H), np.empty_like(g)
+        Hs, gs = np.empty((self.n, self.n)), np.empty(self.n)  # (C order, whatever H's)
         _scaled(H, g, Hs, gs)
         if self.solver == "daqp":
             return self._solve_daqp(Hs, gs, lb, ub)
@@ -374,10 +374,21 @@ class QPSolver:
         """Solve ``min ½xᵀHx + gᵀx, lb <= x <= ub``; never returns NaN or an out-of-bound x.
 
         ``unconstrained``: the minimiser ``-H⁻¹g`` if the caller has computed it already (the
-        interior test then skips its Cholesky solve); None: computed here when needed."""
+        interior test then skips its Cholesky solve); None: computed here when needed.
+
+        Raises:
+            ValueError: H, g or the bounds not of the solver's size (API misuse; bad values,
+                NaN included, give a FAILED result and the rest command instead)."""
         H = np.asarray(H, dtype=float)
         g = np.asarray(g, dtype=float)
         lb, ub = bounds.lb, bounds.ub
+        n = self.n
+        # (the Cholesky and the backends' compiled pre- and post-processing do not check
+        # their indices)
+        if H.shape != (n, n) or g.shape != (n,) or lb.shape != (n,) or ub.shape != (n,):
+            raise ValueError(f"H, g and the bounds must have shapes ({n}, {n}), ({n},) and "
+                             f"({n},) for this {n}-variable solver, got {H.shape}, {g.shape} "
+                             f"and {lb.shape} / {ub.shape}")
         # (the fallback, bounds.rest_command(), is only built when a solve fails)
         if not (all_finite(H) and all_finite(g)):
             return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")

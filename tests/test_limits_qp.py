@@ -847,3 +847,12 @@ def test_wrong_shapes_raise_naming_the_argument() -> None:
             interaction_cost(L_, Jc_, e_, 1.0, 0.0, 0.1, 1.0, qh_, q_)
     with pytest.raises(ValueError, match="J must"):
         nullspace(np.ones(3))
+    # the QP's Cholesky and its backends' compiled pre- and post-processing neither
+    box = VelocityBounds(-np.ones(3), np.ones(3))
+    for solver in SOLVERS:
+        qp = QPSolver(3, solver)
+        for H, g, b in [(np.eye(4), np.ones(3), box), (np.eye(3), np.ones(4), box),
+                        (np.ones(3), np.ones(3), box),
+                        (np.eye(3), np.ones(3), VelocityBounds(-np.ones(2), np.ones(2)))]:
+            with pytest.raises(ValueError, match=r"H, g and the bounds must have shapes \(3, 3\)"):
+                qp.solve(H, g, b)
