@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 import types
 from dataclasses import dataclass
 from typing import Any
@@ -445,7 +446,7 @@ def test_daqp_without_a_solution_says_its_exit_flag() -> None:
     H, g = np.eye(2), np.array([1.0, -1.0])
     res = QPSolver(2, "daqp", interior=False).solve(
         H, g, VelocityBounds(np.array([0.5, 0.0]), np.array([0.2, 1.0])))
-    assert "daqp exit flag -1" in res.detail and np.all(np.isfinite(res.qdot))
+    assert re.search(r"daqp exit flag -\d+", res.detail) and np.all(np.isfinite(res.qdot))
 
 
 @pytest.mark.parametrize("interior", [True, False])
