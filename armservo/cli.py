@@ -191,8 +191,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     def pink_progress(ref: PinkResult) -> None:
         med, p90, p99, _ = ref.stats["step"]
         print(f"  pink reference {ref.robot}, {ref.solver}, {ref.condition}, all its ticks: step "
-              f"median {med:.3f} ms, "
-              f"p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
+              f"median {med:.3f} ms, p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
 
     report = run_bench(cases, args.ticks, args.json, progress, pink=not args.no_pink,
                        pink_progress=pink_progress, skipped=skipped)
