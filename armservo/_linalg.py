@@ -38,7 +38,7 @@ def _call_with_8_pointers(typingctx: Any, address: Any, p0: Any, p1: Any, p2: An
     return sig, codegen
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def posv(A: FloatArray, b: FloatArray, x: FloatArray, dposv: int) -> bool:
     """``x = A⁻¹ b`` for a symmetric positive definite A (n, n) by LAPACK's ``dposv`` (Cholesky,
     lower triangle; ``dposv``: :data:`DPOSV`), compiled: what ``scipy.linalg.lapack.dposv(A, b,
@@ -65,7 +65,7 @@ def spd_solve(A: FloatArray, b: FloatArray) -> FloatArray | None:
     return x if posv(A, b, x, DPOSV) else None
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def numpy_sum(a: FloatArray, n: int) -> float:
     """``a[:n].sum()`` of a 1-D float array, compiled, in numpy's order for n <= 128 (eight
     partial sums, then pairs of them): bit for bit what ``np.sum`` gives there, so that a
@@ -95,7 +95,7 @@ def numpy_sum(a: FloatArray, n: int) -> float:
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def smallest_eigenvector(G: FloatArray) -> FloatArray:
     """A unit eigenvector (n,) of the symmetric positive semi-definite G (n, n) for its smallest
     eigenvalue, compiled.
@@ -171,7 +171,7 @@ def smallest_eigenvector(G: FloatArray) -> FloatArray:
     return np.ascontiguousarray(symmetric_eigh(G)[1][:, 0])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def symmetric_eigh(A: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``np.linalg.eigh`` of a small symmetric A (n, n): eigenvalues ascending (n,) and unit
     eigenvectors in the columns of V (n, n), compiled.

@@ -81,7 +81,7 @@ def check_shape(arr: NDArray[np.float64], shape: tuple[int | None, ...], name: s
     raise ValueError(f"{name} must have shape ({want_s}), got {got}")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def all_finite(arr: NDArray[np.float64]) -> bool:
     """``np.isfinite(arr).all()`` for a float array of any shape, compiled: numpy's ufunc and
     reduction cost 2 µs on a 7-vector, several times a tick."""

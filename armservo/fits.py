@@ -387,7 +387,7 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _recurrence_basis(z0: NDArray[np.complex128], dz: NDArray[np.complex128], out: FloatArray
                       ) -> None:
     """``[1, c, s, c², cs, s²]`` of ``z_j = z0 dz^j`` (``c + i s``; z0, dz (n,)) into ``out``
@@ -754,7 +754,7 @@ def as_params(model: AnyModel, params: ArrayLike) -> FloatArray:
     return arr
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def point_at(params: FloatArray, c: float, s: float, projective: bool, x: FloatArray,
              d: FloatArray) -> None:
     """The loop of :func:`trajectory_point`: projective ``x = (H u)[:2] / (H u)[2]`` with
@@ -906,7 +906,7 @@ def _projective_scores(mom: FloatArray, weight: FloatArray, ms0: FloatArray, out
         out[g] = max(tot, 0.0) if math.isfinite(tot) else math.inf
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _adjugate(A: FloatArray, adj: FloatArray) -> float:
     """The adjugate of a 3x3 matrix A into ``adj`` (``A⁻¹ = adj / det A``); returns det A."""
     a, b, c = A[0, 0], A[0, 1], A[0, 2]
@@ -918,7 +918,7 @@ def _adjugate(A: FloatArray, adj: FloatArray) -> float:
     return a * adj[0, 0] + b * adj[1, 0] + c * adj[2, 0]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _det(A: FloatArray) -> float:
     """Determinant of a 3x3 matrix (closed form)."""
     return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])

@@ -34,7 +34,7 @@ def point_interaction(xy: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
     return L
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def point_rows(xy: NDArray[np.float64], inv_z: NDArray[np.float64], L: NDArray[np.float64]) -> None:
     """The rows of :func:`point_interaction` written into ``L`` (2k, 6), given ``1/Z`` (k,);
     compiled (at these sizes numpy's per-call cost was the whole cost)."""

@@ -114,7 +114,7 @@ class JointLimits:
         return VelocityBounds(lb, ub)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def within_bounds(x: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
     """``(x >= lb).all() and (x <= ub).all()`` for float (n,) arrays (False for NaN or another
     shape), compiled: numpy's two comparisons and reductions cost several µs a tick."""
@@ -126,7 +126,7 @@ def within_bounds(x: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _bounds(q: FloatArray, qd: FloatArray, lo: FloatArray, hi: FloatArray, v: FloatArray,
             a: FloatArray, gain: float, dt: float, lb: FloatArray, ub: FloatArray) -> None:
     """The per-joint arithmetic of :meth:`JointLimits.bounds` (see the module docstring),

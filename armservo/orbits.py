@@ -74,7 +74,7 @@ def orbits_in_camera(M: FloatArray, camera_pose: pin.SE3) -> FloatArray:
     return H
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def in_camera(M: FloatArray, R: FloatArray, p: FloatArray, H: FloatArray) -> None:
     """The loops of :func:`orbits_in_camera` (camera rotation R (3, 3), position p (3,) [m]),
     into ``H`` (k, 3, 3), compiled; shapes unchecked (the caller's)."""
@@ -136,7 +136,7 @@ def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: Floa
                         *cos_sin(np.asarray(phases, dtype=float)))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def cos_sin(phases: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``cos φ, sin φ`` of phases (n,) [rad] by ``math``: compiled code's own (numpy's ufuncs
     may take SIMD routines, whose last bit can differ), the same bits wherever the sums of
@@ -147,7 +147,7 @@ def cos_sin(phases: FloatArray) -> tuple[FloatArray, FloatArray]:
     return c, s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def accumulate_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
                         cos_ph: FloatArray, sin_ph: FloatArray) -> None:
     """The loops of :func:`add_ray_sums` (``cos φ``, ``sin φ`` of the frames' phases given),
@@ -212,7 +212,7 @@ def orbits_from_rays(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weig
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def solve_orbits(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float,
                  out: FloatArray) -> None:
     """The per-marker 9x9 Cholesky solves of :func:`orbits_from_rays` into ``out`` (k, 3, 3),

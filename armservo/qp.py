@@ -138,7 +138,7 @@ def check_cost_shapes(L: FloatArray, Jc: FloatArray, e: FloatArray, q_home: Floa
         check_shape(q, (n,), "q")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float,
                           damping: float, posture_weight: float, posture_gain: float,
                           q_home: FloatArray, q: FloatArray, H: FloatArray, g: FloatArray
@@ -160,7 +160,7 @@ def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: fl
                _gram_nullspace(JtJ), H, g)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gram(A: FloatArray, B: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``AᵀB`` (n, n) for a symmetric product (``AᵀA``, or ``J_cᵀ(G J_c)`` with G symmetric:
     the upper triangle summed, mirrored) and ``Aᵀe`` (n,), of A, B (m, n) and e (m,), compiled
@@ -188,14 +188,14 @@ def nullspace(J: ArrayLike) -> FloatArray:
     return _nullspace(J)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _nullspace(J: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n), compiled (see
     :func:`_gram_nullspace`)."""
     return _gram_nullspace(_gram(J, J, np.zeros(J.shape[0]))[0])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gram_nullspace(JtJ: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n) from ``JᵀJ`` (n, n), compiled.
 
@@ -215,7 +215,7 @@ def _gram_nullspace(JtJ: FloatArray) -> FloatArray:
     return np.ascontiguousarray(V[:, :null].T)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_weight: float,
           qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
@@ -224,7 +224,7 @@ def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_wei
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, qdot_posture, N, H, g)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _gram_cost(JtJ: FloatArray, Jte: FloatArray, gain: float, damping: float,
                posture_weight: float, qdot_posture: FloatArray, N: FloatArray, H: FloatArray,
                g: FloatArray) -> None:
@@ -432,7 +432,7 @@ class QPSolver:
 _ACCEPTED, _NON_FINITE, _OUT_OF_BOUNDS = range(3)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _accept(H: FloatArray, g: FloatArray, x: FloatArray, lb: FloatArray, ub: FloatArray,
             tol: float, polish: bool, out: FloatArray) -> int:
     """A backend's solution x (n,) of the box QP ``H, g, lb, ub`` judged and finished in one
@@ -464,7 +464,7 @@ def _accept(H: FloatArray, g: FloatArray, x: FloatArray, lb: FloatArray, ub: Flo
     return _ACCEPTED
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _scaled(H: FloatArray, g: FloatArray, Hs: FloatArray, gs: FloatArray) -> None:
     """``Hs = s (H + Hᵀ) / 2`` and ``gs = s g`` with ``s = 1 / max |H|``: the same minimiser,
     with max |Hs| = 1; compiled (the numpy expression's bits)."""

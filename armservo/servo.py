@@ -395,7 +395,7 @@ class VisualServo:
         return self.limits.bounds(self.arm.check_q(q), self._qdot_prev, self.dt)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _clean(p: FloatArray, mx: float, my: float, reach_x: float, reach_y: float, fx: float,
            fy: float, cx: float, cy: float, xy: FloatArray) -> int:
     """The pixels ``p`` (k, 2) normalised into ``xy`` (``(p - c) / f``), with NaN rows for
@@ -413,7 +413,7 @@ def _clean(p: FloatArray, mx: float, my: float, reach_x: float, reach_y: float, 
     return n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _cost_and_minimiser(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: float,
                         damping: float, posture_weight: float, posture_gain: float,
                         q_home: FloatArray, q: FloatArray, capped: bool, speed_cap: float,
@@ -441,7 +441,7 @@ def _cost_and_minimiser(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: floa
     return True, scale
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _twist_scale(twist: FloatArray, speed_cap: float, rate_cap: float) -> float:
     """The factor in (0, 1] that brings the camera twist (6,) [m/s, rad/s] within the speed
     and rate caps [m/s, rad/s] (inf: none; 1: within them already); compiled."""
@@ -453,7 +453,7 @@ def _twist_scale(twist: FloatArray, speed_cap: float, rate_cap: float) -> float:
     return scale
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _image_outputs(residual: FloatArray, features: FloatArray, fx: float, fy: float, cx: float,
                    cy: float, features_px: FloatArray, Jc: FloatArray, qdot: FloatArray,
                    twist: FloatArray) -> float:

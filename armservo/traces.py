@@ -253,7 +253,7 @@ def _orbit_depths(M: FloatArray, U: FloatArray, rays: FloatArray, positions: Flo
             Z[k, j] = z if ok[k, j] else base[k, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> None:
     """The median over markers of each frame's ``ok`` depths (Z, ok (k, n)) into ``out`` (n,),
     NaN where none; bit for bit ``np.nanmedian(np.where(ok, Z, nan), axis=0)``, compiled (that
@@ -272,7 +272,7 @@ def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> Non
         out[j] = v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _sees_a_marker(xy: FloatArray) -> bool:
     """Whether a frame's points (k, 2) hold a finite row (a marker seen); compiled."""
     for m in range(xy.shape[0]):  # noqa: SIM110 - numba compiles no generator into any()
@@ -281,7 +281,7 @@ def _sees_a_marker(xy: FloatArray) -> bool:
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray, i: int,
            capacity: int, t: float, xy: FloatArray, R: FloatArray, p: FloatArray) -> bool:
     """One frame into slots i and i + capacity of the buffer's arrays, with its world-frame
@@ -300,7 +300,7 @@ def _store(times: FloatArray, xys: FloatArray, rays: FloatArray, positions: Floa
     return seen
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _misses(params: FloatArray, projective: bool, c: float, s: float, xy: FloatArray,
             fitted: NDArray[np.bool_], trusted: NDArray[np.bool_]) -> tuple[int, float]:
     """How a fit at phase φ (``c, s = cos φ, sin φ``) explains a frame ``xy`` (k, 2) (NaN rows
@@ -325,7 +325,7 @@ def _rms(n: int, sq: float) -> float:
     return math.sqrt(sq / n) if n > 0 else 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _pose_gap(R0: FloatArray, p0: FloatArray, R: FloatArray, p: FloatArray, depth: float
               ) -> float:
     """How far [m] camera (R, p) is from camera (R0, p0) for points at ``depth`` [m]: the
@@ -336,7 +336,7 @@ def _pose_gap(R0: FloatArray, p0: FloatArray, R: FloatArray, p: FloatArray, dept
     return math.sqrt(np.dot(dp, dp)) + depth * math.acos(min(max(c, -1.0), 1.0))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _carry_view(M: FloatArray, R0: FloatArray, p0: FloatArray, depth: float, radius: float,
                 R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
                 xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_],
@@ -353,7 +353,7 @@ def _carry_view(M: FloatArray, R0: FloatArray, p0: FloatArray, depth: float, rad
     return True, n, sq
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _fold_view(A: FloatArray, rhs: FloatArray, prior: FloatArray, prior_weight: float,
                R: FloatArray, p: FloatArray, projective: bool, c: float, s: float,
                xy: FloatArray, fitted: NDArray[np.bool_], trusted: NDArray[np.bool_],
@@ -375,7 +375,7 @@ def _fold_view(A: FloatArray, rhs: FloatArray, prior: FloatArray, prior_weight: 
 _NOT_CARRIED, _CARRIED, _FOLDED, _FOLD_REFUSED, _NEEDS_SUMS = range(5)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _carry_frame(write: bool, t: float, xy: FloatArray, R: FloatArray, p: FloatArray,
                  times: FloatArray, xys: FloatArray, rays: FloatArray, positions: FloatArray,
                  slot: int, capacity: int, stored: int, M: FloatArray, R0: FloatArray,
@@ -417,7 +417,7 @@ def _carry_frame(write: bool, t: float, xy: FloatArray, R: FloatArray, p: FloatA
     return _FOLDED if _explained(n, sq, judged, bound) else _FOLD_REFUSED
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _explained(n: int, sq: float, judged: bool, bound: float) -> bool:
     """True if a carried fit explains the newest frame, from its miss of it (``n``, ``sq``:
     :func:`_misses`): its fit covers every marker seen now (a marker that came into view may be

@@ -6,7 +6,9 @@ scenarios did not move); these tests hold them to that on random inputs, NaN and
 
 from __future__ import annotations
 
+import importlib
 import math
+import pkgutil
 
 import numpy as np
 import pinocchio as pin
@@ -14,9 +16,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from numba.core.registry import CPUDispatcher
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+import armservo
 import armservo.servo as servo_mod
 from armservo._linalg import DPOSV, numpy_sum, smallest_eigenvector, spd_solve, symmetric_eigh
 from armservo._validate import all_finite
@@ -247,3 +251,30 @@ def test_eigen_kernels_of_a_non_finite_matrix_give_nan_not_an_exception() -> Non
     G[2, 3] = G[3, 2] = np.nan
     assert not np.all(np.isfinite(smallest_eigenvector(G)))
     assert not np.all(np.isfinite(symmetric_eigh(G)[0]))
+
+
+def _package_kernels() -> dict[str, CPUDispatcher]:
+    """Every compiled kernel defined in the package, by qualified name."""
+    kernels = {}
+    for info in pkgutil.walk_packages(armservo.__path__, "armservo."):
+        if info.name == "armservo.__main__":
+            continue
+        for name, obj in vars(importlib.import_module(info.name)).items():
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == info.name:
+                kernels[f"{info.name}.{name}"] = obj
+    return kernels
+
+
+def test_every_kernel_caches_and_takes_numpys_error_model() -> None:
+    """numpy's error model: a float division by zero gives inf or NaN, as IEEE 754 has it, and
+    the callers judge what is not finite (every command passes a finite check). Python's model
+    tests each divisor to raise ZeroDivisionError: a branch in every inner loop, which also
+    keeps loops from being vectorised (with it, a folded 64-marker approach tick took 3-5%
+    longer; the commands are the same bits either way)."""
+    kernels = _package_kernels()
+    assert len(kernels) >= 40  # (the walk found them)
+    for name, kernel in kernels.items():
+        assert kernel.targetoptions.get("error_model") == "numpy", name
+        cache = kernel._cache  # type: ignore[attr-defined]
+        assert type(cache).__name__ == "FunctionCache", f"{name}: cache=True"
+

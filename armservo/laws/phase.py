@@ -80,7 +80,7 @@ def _grid_start(model: AnyModel, params: np.ndarray, desired: np.ndarray, grid: 
     return float(taus[int(np.argmin(np.sum((x - desired[:, None, :]) ** 2, axis=(0, 2))))])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _refine(params: np.ndarray, projective: bool, desired: np.ndarray, tau: float,
             iterations: int, step_max: float, x: np.ndarray, d: np.ndarray) -> float:
     """Gauss-Newton steps on τ from ``tau`` (each at most ``step_max``), compiled; returns τ*
@@ -137,7 +137,7 @@ def _phase_task(model: AnyModel, params: np.ndarray, desired: np.ndarray, inv_z:
     return tau, x_hat, e, L
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _task_loops(params: np.ndarray, projective: bool, desired: np.ndarray, tau: float,
                 iterations: int, step_max: float, inv_z: np.ndarray, x_hat: np.ndarray,
                 e: np.ndarray, L: np.ndarray) -> float:
@@ -152,7 +152,7 @@ def _task_loops(params: np.ndarray, projective: bool, desired: np.ndarray, tau: 
     return tau
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _aligned_interaction(x_hat: np.ndarray, d: np.ndarray, inv_z: np.ndarray, L: np.ndarray
                          ) -> None:
     """``L = (I - t̂ t̂ᵀ) L_points(x̂, Ẑ)`` (2m, 6) with the orbit's weak direction removed,
@@ -246,7 +246,7 @@ class PhaseLaw(TrajectoryLaw):
         return LawOutput(LawStatus.OK, e, L, features, residual, info)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _trusted_task(params: np.ndarray, trusted: np.ndarray, projective: bool, desired: np.ndarray,
                   tau: float, iterations: int, step_max: float, inv_depth: float
                   ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
