@@ -277,4 +277,3 @@ def test_every_kernel_caches_and_takes_numpys_error_model() -> None:
         assert kernel.targetoptions.get("error_model") == "numpy", name
         cache = kernel._cache  # type: ignore[attr-defined]
         assert type(cache).__name__ == "FunctionCache", f"{name}: cache=True"
-
