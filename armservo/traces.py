@@ -1205,7 +1205,7 @@ class TraceEstimator:
         return TraceEstimate(est.status, fit, est.omega, est.valid, n_frames, span_s,
                              refitted=False, folded=folded)
 
-    def _update_sums(self, frames: int) -> _RaySums:
+    def _update_sums(self, frames: int) -> None:
         """The ray sums (:func:`~armservo.orbits.ray_sums`) of the newest ``frames``, at the
         carried fit's rate and phase origin: the first call after a refit sums them all, the
         later ones add the frames since."""
@@ -1219,4 +1219,3 @@ class TraceEstimator:
         else:  # (the arrays are the estimator's own: added to in place)
             accumulate_ray_sums(self._sums.A, self._sums.c, rays, positions, *cos_sin(phases))
             self._sums.frames = frames
-        return self._sums
