@@ -35,7 +35,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armservo._frozen import frozen
-from armservo._validate import check_shape
+from armservo._linalg import symmetric_eigh
+from armservo._validate import all_finite, check_shape
 
 __all__ = [
     "MIN_SAMPLES",
@@ -333,19 +334,38 @@ def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
 
     ``phase`` (k, n) or (n,) broadcast to the mask. 0 for fewer than 2 samples.
     """
-    k, n = mask.shape
-    if n == 0:
-        return np.zeros(k)
-    # NaN marks missing samples: np.sort puts them last and fmax skips them, so the gaps and the
-    # largest phase are those of the valid samples only, without masking index ranges.
-    with np.errstate(invalid="ignore"):
-        p = np.where(mask, np.mod(phase, TWO_PI), np.nan)
-    p.sort(axis=1)
-    cnt = mask.sum(axis=1)
-    gap = np.fmax.reduce(np.diff(p, axis=1), axis=1, initial=0.0) if n > 1 else np.zeros(k)
-    wrap = p[:, 0] + TWO_PI - np.fmax.reduce(p, axis=1)
-    cov = TWO_PI - np.maximum(gap, wrap)
-    return np.where(cnt >= 2, np.minimum(np.maximum(cov, 0.0), TWO_PI), 0.0)
+    p = np.mod(np.atleast_2d(phase), TWO_PI)
+    out = np.empty(mask.shape[0])
+    # (the callers' phases are the same for every marker: one sort serves them all)
+    _coverage_into(p, np.argsort(p, axis=1), mask, out)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _coverage_into(p: FloatArray, order: NDArray[np.intp], mask: NDArray[np.bool_],
+                   out: FloatArray) -> None:
+    """:func:`_coverage` into ``out`` (k,) of the phases ``p`` (g, n) in [0, 2π), in increasing
+    order ``order`` (g, n), g = 1 (shared by the k markers) or k: per marker, the largest gap
+    between neighbours among its ``mask`` (k, n) samples, or across 2π; compiled (a sort and
+    five reductions of (k, n) numpy arrays before)."""
+    for k in range(mask.shape[0]):
+        g = 0 if p.shape[0] == 1 else k
+        m, first, prev, gap = 0, 0.0, 0.0, 0.0
+        for i in range(p.shape[1]):
+            j = order[g, i]
+            if mask[k, j]:
+                v = p[g, j]
+                if m == 0:
+                    first = v
+                else:
+                    gap = max(gap, v - prev)
+                prev = v
+                m += 1
+        if m < 2:
+            out[k] = 0.0
+            continue
+        cov = TWO_PI - max(gap, first + TWO_PI - prev)
+        out[k] = min(max(cov, 0.0), TWO_PI)
 
 
 def _monomials(phase: FloatArray) -> FloatArray:
@@ -1035,19 +1055,11 @@ def fit_trajectories(
         coverage = _coverage(phase[None, :], mask)
     few = cnt < MIN_SAMPLES[model]
     still = spread < still_tol
-    codes = np.select(
-        [few, still, ~ok, coverage < min_coverage],
-        [
-            _code(s)
-            for s in (
-                FitStatus.TOO_FEW_SAMPLES,
-                FitStatus.STILL,
-                FitStatus.DEGENERATE,
-                FitStatus.SHORT_ARC,
-            )
-        ],
-        default=_code(FitStatus.OK),
-    ).astype(np.int64)
+    # First match wins: the last assigned (np.select's answer, at less than half its cost).
+    codes = np.full(k, _code(FitStatus.OK), dtype=np.int64)
+    for cond, status in ((coverage < min_coverage, FitStatus.SHORT_ARC), (~ok, FitStatus.DEGENERATE),
+                         (still, FitStatus.STILL), (few, FitStatus.TOO_FEW_SAMPLES)):
+        codes[cond] = _code(status)
     constant = few | still | ~ok
     if constant.any():
         params = np.where(constant[:, None, None], _constant_params(model, mean), params)
@@ -1060,51 +1072,165 @@ def fit_trajectories(
     return _make_fit(model, omega, tr, params, residual, cnt, coverage, codes)
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _sym3_eigvals(A: FloatArray) -> tuple[float, float, float]:
+    """The eigenvalues of a symmetric 3x3 A, ascending, in closed form (Smith 1961, as in
+    :func:`_projective_scores`): ``m = tr A / 3``, ``B = A - m I``, ``p = √(tr(B²)/6)``,
+    ``r = det(B/p)/2``, ``λ = m + 2p cos(acos(r)/3 + 2πj/3)``. Absolute error ~1e-16·‖A‖ for an
+    eigenvalue apart from the others (near a double root, ~1e-8·‖A‖ on the two close ones)."""
+    m = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
+    b2 = 0.0  # tr(B²)
+    for i in range(3):
+        for j in range(3):
+            b2 += (A[i, j] - (m if i == j else 0.0)) * (A[j, i] - (m if i == j else 0.0))
+    p = math.sqrt(max(b2, 0.0) / 6.0)
+    if not p > 0.0:
+        return m, m, m
+    B = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            B[i, j] = (A[i, j] - (m if i == j else 0.0)) / p
+    r = min(max(0.5 * _det(B), -1.0), 1.0)
+    phi = math.acos(r) / 3.0
+    hi = m + 2.0 * p * math.cos(phi)
+    lo = m + 2.0 * p * math.cos(phi + TWO_PI / 3.0)
+    return lo, 3.0 * m - hi - lo, hi
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _smallest_eigvec3(A: FloatArray, lam: float, out: FloatArray) -> None:
+    """A unit eigenvector of the symmetric 3x3 A for its smallest eigenvalue ``lam`` into
+    ``out`` (3,): the largest column of ``adj(A - λI)`` (each column is a cross product of two
+    rows, orthogonal to the range), as accurate as LAPACK's while λ is apart from the others;
+    otherwise (that column under 1e-4 of ‖A - λI‖², a near double root) the one of
+    :func:`~armservo._linalg.symmetric_eigh`."""
+    B, adj = A.copy(), np.empty((3, 3))
+    nb = 0.0
+    for i in range(3):
+        B[i, i] -= lam
+    for i in range(3):
+        for j in range(3):
+            nb += B[i, j] * B[i, j]
+    _adjugate(B, adj)
+    best, col = -1.0, 0
+    for j in range(3):
+        n2 = adj[0, j] * adj[0, j] + adj[1, j] * adj[1, j] + adj[2, j] * adj[2, j]
+        if n2 > best:
+            best, col = n2, j
+    if math.isfinite(best) and best > (1e-4 * nb) ** 2 and best > 0.0:
+        norm = math.sqrt(best)
+        for i in range(3):
+            out[i] = adj[i, col] / norm
+        return
+    V = symmetric_eigh(A)[1]
+    for i in range(3):
+        out[i] = V[i, 0]
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
                     ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Projective fit of k markers at one set of phases: params H (k, 3, 3) and rank/depth ok (k,).
 
     ``mom`` (k, 4, 6), ``sigma`` (k,), ``mean`` (k, 2): the moments, Hartley scales and means of
-    :func:`_projective_moments`. The single-ω case of :func:`_projective_scores`, written for one
-    phase set: Q⁻¹ comes from the Cholesky factor the generalised eigenproblem needs anyway, so
-    no adjugate.
-    """
+    :func:`_projective_moments`. The single-ω case of :func:`_projective_scores`, for one phase
+    set and with the eigenvector: Q ridged, its rank checked (``λ_min(Q) > 1e-10 λ_max(Q)``),
+    then the generalised eigenproblem ``S h3 = λ Q h3`` whitened by the Cholesky factor
+    ``Q = L Lᵀ``: ``h3 = L⁻ᵀ y`` with y the eigenvector of ``L⁻¹ S L⁻ᵀ`` for its smallest λ,
+    ``h1, h2 = Q⁻¹X h3, Q⁻¹Y h3``; then ``H = T⁻¹ Ĥ``, unit Frobenius norm, ``H[2,2] > 0``.
+    Not ok: non-finite moments, Q or the second λ of rank lost, or an orbit through infinity
+    (min/max homogeneous depth under :data:`_DEPTH_RATIO`); such a marker's params are 0 (the
+    caller gives it the constant model). Compiled: one loop over the markers' 3x3 problems
+    (thirty numpy calls on (k, 3, 3) stacks before, ten times slower with 64 markers)."""
     k = mom.shape[0]
-    mom = mom[..., _IDX_PROJ]  # (k, 4, 3, 3): Q, X, Y, R of _projective_scores
-    Q, X, Y, R = _ridge(mom[:, 0]), mom[:, 1], mom[:, 2], mom[:, 3]
-    eye = np.eye(3)
-    finite = np.all(np.isfinite(mom), axis=(1, 2, 3))
-    # (a marker with overflowing samples must not reach LAPACK: it would raise, not flag it)
-    lamQ = np.linalg.eigvalsh(np.where(finite[:, None, None], Q, eye))
-    ok = finite & (lamQ[:, 0] > _RANK_TOL * np.maximum(lamQ[:, 2], 1e-300))
-    # markers already lost (no samples, < 3 distinct phases) get harmless stand-ins so that
-    # LAPACK never sees NaN or a singular matrix; their params are replaced by the constant model
-    Q = np.where(ok[:, None, None], Q, eye)
-    # generalised symmetric eigenproblem S h3 = λ Q h3 by Cholesky whitening Q = L Lᵀ
-    Li = np.linalg.inv(np.linalg.cholesky(Q))
-    LiT = np.swapaxes(Li, 1, 2)
-    XY = np.concatenate([X, Y], axis=-1)  # (k, 3, 6)
-    Z = LiT @ (Li @ XY)  # Q⁻¹ [X | Y]
-    S = R - X @ Z[..., :3] - Y @ Z[..., 3:]
-    S = 0.5 * (S + np.swapaxes(S, 1, 2))
-    ok &= np.all(np.isfinite(Z), axis=(1, 2)) & np.all(np.isfinite(S), axis=(1, 2))
-    S = np.where(ok[:, None, None], S, eye)
-    lamS, y = np.linalg.eigh(Li @ S @ LiT)
-    h3 = (LiT @ y[:, :, :1])[..., 0]  # L⁻ᵀ y
-    Hn = np.empty((k, 3, 3))
-    Hn[:, :2] = np.einsum("kiaj,kj->kai", Z.reshape(k, 3, 2, 3), h3)  # Q⁻¹X h3, Q⁻¹Y h3
-    Hn[:, 2] = h3
-    # undo the Hartley normalisation: H = T⁻¹ Ĥ, T⁻¹ = [[1/σ, 0, mx], [0, 1/σ, my], [0, 0, 1]]
-    params = np.empty((k, 3, 3))
-    params[:, :2] = Hn[:, :2] / sigma[:, None, None] + mean[:, :, None] * Hn[:, 2:3]
-    params[:, 2] = h3
-    params /= np.maximum(np.sqrt(np.einsum("kij,kij->k", params, params)), 1e-300)[:, None, None]
-    params *= np.where(params[:, 2, 2] < 0.0, -1.0, 1.0)[:, None, None]
-    # λ are weighted mean squared errors in Hartley units (samples at mean distance √2):
-    # a second (near-)zero one means h3 is not unique.
-    ok &= lamS[:, 1] > _RANK_TOL
-    rho = np.hypot(params[:, 2, 0], params[:, 2, 1])
-    ok &= params[:, 2, 2] - rho > _DEPTH_RATIO * (params[:, 2, 2] + rho)
+    params, ok = np.zeros((k, 3, 3)), np.zeros(k, dtype=np.bool_)
+    Q, X, Y, R = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    L, Li, Z, S = np.zeros((3, 3)), np.zeros((3, 3)), np.empty((3, 6)), np.empty((3, 3))
+    W, H, y, h3 = np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3)
+    for m in range(k):
+        if not all_finite(mom[m]):
+            continue  # (overflowing samples: flagged, never given to the eigensolver)
+        for i in range(3):
+            for j in range(3):
+                c = _IDX_PROJ[i, j]
+                Q[i, j], X[i, j] = mom[m, 0, c], mom[m, 1, c]
+                Y[i, j], R[i, j] = mom[m, 2, c], mom[m, 3, c]
+        ridge = _RIDGE * (Q[0, 0] + Q[1, 1] + Q[2, 2]) + 1e-300
+        for i in range(3):
+            Q[i, i] += ridge
+        q0, _, q2 = _sym3_eigvals(Q)
+        if not q0 > _RANK_TOL * max(q2, 1e-300):
+            continue  # fewer than 3 distinct phases
+        for i in range(3):  # Q = L Lᵀ, L lower triangular (Q positive definite here)
+            for j in range(i + 1):
+                acc = Q[i, j]
+                for c in range(j):
+                    acc -= L[i, c] * L[j, c]
+                L[i, j] = math.sqrt(acc) if i == j else acc / L[j, j]
+        for j in range(3):  # L⁻¹, lower triangular, by forward substitution
+            for i in range(3):
+                if i < j:
+                    Li[i, j] = 0.0
+                    continue
+                acc = 1.0 if i == j else 0.0
+                for c in range(j, i):
+                    acc -= L[i, c] * Li[c, j]
+                Li[i, j] = acc / L[i, i]
+        for i in range(3):  # Z = Q⁻¹ [X | Y] = L⁻ᵀ (L⁻¹ [X | Y])
+            for j in range(3):
+                zx = zy = 0.0
+                for c in range(3):
+                    qi = 0.0  # (Q⁻¹)[i, c] = Σ_a Li[a, i] Li[a, c]
+                    for a in range(3):
+                        qi += Li[a, i] * Li[a, c]
+                    zx += qi * X[c, j]
+                    zy += qi * Y[c, j]
+                Z[i, j], Z[i, 3 + j] = zx, zy
+        for i in range(3):
+            for j in range(3):
+                acc = R[i, j]
+                for c in range(3):
+                    acc -= X[i, c] * Z[c, j] + Y[i, c] * Z[c, 3 + j]
+                S[i, j] = acc
+        for i in range(3):
+            for j in range(i + 1, 3):
+                S[i, j] = S[j, i] = 0.5 * (S[i, j] + S[j, i])
+        if not (all_finite(Z) and all_finite(S)):
+            continue
+        for i in range(3):  # W = L⁻¹ S L⁻ᵀ
+            for j in range(3):
+                acc = 0.0
+                for a in range(3):
+                    for b in range(3):
+                        acc += Li[i, a] * S[a, b] * Li[j, b]
+                W[i, j] = acc
+        lam0, lam1, _ = _sym3_eigvals(W)
+        _smallest_eigvec3(W, lam0, y)
+        for i in range(3):  # h3 = L⁻ᵀ y
+            h3[i] = Li[0, i] * y[0] + Li[1, i] * y[1] + Li[2, i] * y[2]
+        for a in range(2):  # undo the Hartley normalisation: H = T⁻¹ Ĥ
+            for i in range(3):
+                acc = 0.0
+                for j in range(3):
+                    acc += Z[i, 3 * a + j] * h3[j]
+                H[a, i] = acc / sigma[m] + mean[m, a] * h3[i]
+        for i in range(3):
+            H[2, i] = h3[i]
+        norm = 0.0
+        for i in range(3):
+            for j in range(3):
+                norm += H[i, j] * H[i, j]
+        scale = 1.0 / max(math.sqrt(norm), 1e-300)
+        if H[2, 2] < 0.0:
+            scale = -scale
+        for i in range(3):
+            for j in range(3):
+                params[m, i, j] = H[i, j] * scale
+        # λ are weighted mean squared errors in Hartley units (samples at mean distance √2): a
+        # second (near-)zero one means h3 is not unique.
+        rho = math.hypot(params[m, 2, 0], params[m, 2, 1])
+        ok[m] = lam1 > _RANK_TOL and \
+            params[m, 2, 2] - rho > _DEPTH_RATIO * (params[m, 2, 2] + rho)
     return params, ok
 
 

@@ -257,7 +257,7 @@ def _orbit_depths(M: FloatArray, U: FloatArray, rays: FloatArray, positions: Flo
 def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> None:
     """The median over markers of each frame's ``ok`` depths (Z, ok (k, n)) into ``out`` (n,),
     NaN where none; bit for bit ``np.nanmedian(np.where(ok, Z, nan), axis=0)``, compiled (that
-    took 0.7 ms of a 64-marker refit)."""
+    took 0.7 ms of a 64-marker refit, a sort per frame 0.26 ms)."""
     buf = np.empty(Z.shape[0])
     for j in range(Z.shape[1]):
         m = 0
@@ -265,11 +265,41 @@ def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> Non
             if ok[k, j]:
                 buf[m] = Z[k, j]
                 m += 1
-        if m == 0:
-            out[j] = np.nan
-            continue
-        v = np.sort(buf[:m])
-        out[j] = v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2.0
+        out[j] = _median_inplace(buf, m) if m else np.nan
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _median_inplace(buf: FloatArray, m: int) -> float:
+    """The median of the finite ``buf[:m]`` (m >= 1), reordering them: ``np.median`` bit for
+    bit, by quickselect (Hoare's partition, median-of-three pivot) instead of a sort: ten times
+    faster on 64 depths. The middle one put in place, the smaller before it; for an even m the
+    lower middle is the largest of those."""
+    h, lo, hi = m // 2, 0, m - 1
+    while lo < hi:
+        a, b, c = buf[lo], buf[(lo + hi) // 2], buf[hi]
+        pivot = max(min(a, b), min(max(a, b), c))
+        i, k = lo, hi
+        while i <= k:
+            while buf[i] < pivot:
+                i += 1
+            while buf[k] > pivot:
+                k -= 1
+            if i <= k:
+                buf[i], buf[k] = buf[k], buf[i]
+                i += 1
+                k -= 1
+        if h <= k:
+            hi = k
+        elif h >= i:
+            lo = i
+        else:  # buf[k + 1 : i] all equal the pivot, buf[h] among them
+            break
+    if m % 2:
+        return buf[h]
+    lower = buf[0]
+    for i in range(1, h):
+        lower = max(lower, buf[i])
+    return (lower + buf[h]) / 2.0
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -212,7 +212,7 @@ def test_orbit_depths_are_the_numpy_formula() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 12), st.integers(0, 6)),
+@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 70), st.integers(0, 6)),
                   elements=st.floats(0.05, 5.0).map(lambda x: round(x, 2))),
        st.integers(0, 2**32 - 1))
 def test_frame_medians_are_nanmedian_bit_for_bit(Z: FloatArray, seed: int) -> None:
@@ -223,3 +223,108 @@ def test_frame_medians_are_nanmedian_bit_for_bit(Z: FloatArray, seed: int) -> No
     got = np.empty(Z.shape[1])
     traces._frame_medians(Z, ok, got)
     assert np.array_equal(got, want, equal_nan=True)
+
+
+def _fit_projective_lapack(mom: FloatArray, sigma: float, mean: FloatArray) -> FloatArray:
+    """One marker's projective params (3, 3) from its moments (4, 6), by LAPACK's generalised
+    eigh: h3 the eigenvector of S h = λ Q h for the smallest λ, h1, h2 = Q⁻¹X h3, Q⁻¹Y h3, the
+    Hartley normalisation undone, unit norm, H[2, 2] > 0."""
+    Q, X, Y, R = (mom[f][fits._IDX_PROJ] for f in range(4))
+    Q = Q + (fits._RIDGE * np.trace(Q) + 1e-300) * np.eye(3)
+    S = R - X @ np.linalg.solve(Q, X) - Y @ np.linalg.solve(Q, Y)
+    h3 = sla.eigh(0.5 * (S + S.T), Q)[1][:, 0]
+    H = np.vstack([np.linalg.solve(Q, X) @ h3, np.linalg.solve(Q, Y) @ h3, h3])
+    H[:2] = H[:2] / sigma + mean[:, None] * h3
+    H /= np.linalg.norm(H)
+    return H if H[2, 2] > 0 else -H
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_fit_projective_solves_the_generalised_eigenproblem(seed: int) -> None:
+    """The compiled fit's H against LAPACK's generalised eigh, marker by marker; markers with a
+    singular Q (two phases) or non-finite moments are not ok and get params 0."""
+    rng = np.random.default_rng(seed)
+    k, n = 12, 90
+    arr, mask, c, s = _samples(rng, k, n)
+    mean, _, _, sigma, mom = _moments_kernel(arr, mask, c, s)
+    two = np.where(np.arange(n) % 2 == 0, 0.0, np.pi)
+    mom[1] = _moments_kernel(arr[1:2], mask[1:2], np.cos(two), np.sin(two))[4][0]
+    mom[2, 3, 0] = np.inf
+    params, ok = fits._fit_projective(mom, sigma, mean)
+    assert not ok[1] and not ok[2] and ok[3:].all() and ok[0]
+    np.testing.assert_array_equal(params[1:3], 0.0)
+    for m in [0, *range(3, k)]:
+        np.testing.assert_allclose(params[m], _fit_projective_lapack(mom[m], sigma[m], mean[m]),
+                                   atol=1e-10)
+
+
+def _random_symmetric(rng: np.random.Generator, eigvals: FloatArray) -> FloatArray:
+    V = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    A = V @ np.diag(eigvals) @ V.T
+    return 0.5 * (A + A.T)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3).map(lambda x: x if abs(x) > 1e-100 else 0.0),
+                min_size=3, max_size=3), st.integers(0, 2**32 - 1))
+def test_sym3_eigvals_are_lapacks(lam: list[float], seed: int) -> None:
+    """The closed-form eigenvalues, ascending, against LAPACK's: ~1e-16 ‖A‖ where they are apart,
+    ~1e-8 ‖A‖ on two that (nearly) coincide (the trigonometric form near a double root). (Not
+    below 1e-100: the squares of tr(B²) would underflow, where no moment matrix lies.)"""
+    A = _random_symmetric(np.random.default_rng(seed), np.array(lam))
+    want = np.linalg.eigvalsh(A)
+    got = np.array(fits._sym3_eigvals(A))
+    scale = max(np.abs(want).max(), 1e-300)
+    gaps = np.diff(want)
+    tol = 1e-13 if gaps.min() > 1e-3 * scale else 1e-7
+    np.testing.assert_allclose(got, want, atol=tol * scale, rtol=0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-10.0, 10.0), st.floats(1e-6, 10.0), st.floats(0.0, 10.0),
+       st.integers(0, 2**32 - 1))
+def test_smallest_eigvec3_is_lapacks(low: float, gap: float, more: float, seed: int) -> None:
+    """The adjugate's eigenvector for the smallest eigenvalue, against LAPACK's (up to sign),
+    within round-off over the eigenvalue gap."""
+    A = _random_symmetric(np.random.default_rng(seed), np.array([low, low + gap, low + gap + more]))
+    lam, V = np.linalg.eigh(A)
+    got = np.empty(3)
+    fits._smallest_eigvec3(A, fits._sym3_eigvals(A)[0], got)
+    assert np.linalg.norm(got) == pytest.approx(1.0, abs=1e-14)
+    scale = max(np.abs(lam).max(), 1.0)
+    assert min(np.linalg.norm(got - V[:, 0]), np.linalg.norm(got + V[:, 0])) <= 1e-12 * scale / gap
+
+
+def test_smallest_eigvec3_of_a_double_root() -> None:
+    """A double smallest eigenvalue: no column of the adjugate stands out, the vector is
+    LAPACK's, one of the eigenspace."""
+    A = _random_symmetric(np.random.default_rng(0), np.array([1.0, 1.0, 3.0]))
+    got = np.empty(3)
+    fits._smallest_eigvec3(A, fits._sym3_eigvals(A)[0], got)
+    np.testing.assert_allclose(A @ got, got, atol=1e-12)
+    assert np.linalg.norm(got) == pytest.approx(1.0, abs=1e-14)
+
+
+def _coverage_numpy(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
+    """2π minus the largest gap between each marker's sorted phases, the numpy way."""
+    k, n = mask.shape
+    if n == 0:
+        return np.zeros(k)
+    p = np.where(mask, np.mod(phase, 2 * np.pi), np.nan)
+    p.sort(axis=1)
+    gap = np.fmax.reduce(np.diff(p, axis=1), axis=1, initial=0.0) if n > 1 else np.zeros(k)
+    cov = 2 * np.pi - np.maximum(gap, p[:, 0] + 2 * np.pi - np.fmax.reduce(p, axis=1))
+    return np.where(mask.sum(axis=1) >= 2, np.clip(cov, 0.0, 2 * np.pi), 0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 9), st.integers(0, 40), st.booleans(), st.integers(0, 2**32 - 1))
+def test_coverage_is_the_numpy_formula_bit_for_bit(k: int, n: int, shared: bool, seed: int
+                                                  ) -> None:
+    """The compiled coverage, phases shared by the markers (1, n) or each its own (k, n), with
+    repeated phases and any mask."""
+    rng = np.random.default_rng(seed)
+    phase = np.round(rng.uniform(-30.0, 30.0, (1 if shared else k, n)), int(rng.integers(0, 3)))
+    mask = rng.random((k, n)) < rng.random()
+    assert np.array_equal(fits._coverage(phase, mask),
+                          _coverage_numpy(np.broadcast_to(phase, mask.shape), mask))
