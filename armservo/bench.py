@@ -30,6 +30,13 @@ costs with how each was timed. The classic law
 cost of everything but the traces and the trajectory error (input checks, kinematics, bounds,
 QP, output). pink is optional: ``pip install -e ".[bench]"``.
 
+``armservo bench --idle MS`` sleeps before every timed tick of both sides, as a loop paced by
+its camera does. On the 2-core virtual machine these figures come from, a tick's time depends
+on how long the machine did something else before it, not only on what: after a 4 ms busy
+loop that touches no data, the next 64-marker fold took 100-160 µs instead of 58; after 33 ms
+of sleep (a 30 fps camera's wait) 380-540 µs, and pink's tick 610-680 µs instead of 100-115.
+Back to back, each tick runs on what the last one left in the caches.
+
 Speed claims come from here, never from timed assertions in tests.
 """
 
@@ -244,20 +251,23 @@ class Comparison:
 
 @dataclass(frozen=True)
 class BenchReport:
-    """Everything one ``armservo bench`` run measured, and what it skipped (one line each)."""
+    """Everything one ``armservo bench`` run measured, and what it skipped (one line each);
+    ``idle_s`` [s]: the sleep before each timed tick (0: back to back, see :func:`run_case`)."""
 
     ticks: int
     results: list[BenchResult]
     pink: list[PinkResult] = field(default_factory=list)
     comparisons: list[Comparison] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    idle_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly dict: ``cases``, ``pink``, ``vs_pink``, ``targets``, ``skipped``."""
+        """JSON-friendly dict: ``cases``, ``pink``, ``vs_pink``, ``targets``, ``skipped``,
+        ``idle_s``."""
         return {"ticks": self.ticks, "cases": [r.as_dict() for r in self.results],
                 "pink": [p.as_dict() for p in self.pink],
                 "vs_pink": [c.as_dict() for c in self.comparisons],
-                "targets": dict(TARGETS), "skipped": list(self.skipped)}
+                "targets": dict(TARGETS), "skipped": list(self.skipped), "idle_s": self.idle_s}
 
 
 # --------------------------------------------------------------------------- QP backends
@@ -332,8 +342,8 @@ def _stats(seconds: Sequence[float]) -> Stats:
 
 
 def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
-             pink: PinkReference | None = None, pink_alone: PinkReference | None = None
-             ) -> BenchResult:
+             pink: PinkReference | None = None, pink_alone: PinkReference | None = None,
+             idle_s: float = 0.0) -> BenchResult:
     """Bring the servo to the case's regime, then time ``ticks`` steps (each stage per tick).
 
     The full step is timed in the closed loop as it runs, with nothing else installed, each
@@ -369,6 +379,9 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             speed, near the wrist singularity).
         pink, pink_alone: the references to interleave with the timed steps in the loop and
             alone (warmed up by the caller).
+        idle_s: time [s] to sleep before each timed step and each pink tick, in both
+            conditions, as a loop paced by its camera waits for the next frame (the stages'
+            replay is not paced). 0: none.
 
     Raises:
         RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
@@ -405,13 +418,14 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         px = world.observe(t, q)
         frames.append((t, q, px))
         if start >= 0:
+            _idle(idle_s)
             t0 = time.perf_counter()
             out = servo.step(t, q, px)
             steps.append(time.perf_counter() - t0)
             commands.append(out.qdot)
             if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
                 done = len(pink.updates) - pink_from
-                _pink_block(pink, frames[start + done:], shadow)
+                _pink_block(pink, frames[start + done:], shadow, idle_s)
             if approach:
                 held = held + 1 if out.image_error_px < GOAL_PX else 0
                 if held >= hold_ticks:  # at the goal: the approach ended where this began
@@ -455,13 +469,14 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         if j < start:
             alone.step(t, qj, px)
             continue
+        _idle(idle_s)
         t0 = time.perf_counter()
         alone.step(t, qj, px)
         alone_steps.append(time.perf_counter() - t0)
         if pink_alone is not None and (len(alone_steps) % PINK_BLOCK == 0
                                        or len(alone_steps) == len(steps)):
             done = len(pink_alone.updates) - alone_from
-            _pink_block(pink_alone, frames[start + done:j + 1])
+            _pink_block(pink_alone, frames[start + done:j + 1], idle_s=idle_s)
 
     details: Counter[str] = Counter(r.detail for r in qp_results)
     failed = sum(r.status is QPStatus.FAILED for r in qp_results)
@@ -473,14 +488,21 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
 
 
 def _pink_block(ref: PinkReference, frames: Sequence[tuple[float, Any, Any]],
-                shadow: Any = None) -> None:
+                shadow: Any = None, idle_s: float = 0.0) -> None:
     """One timed tick of ``ref`` per frame ``(t, q, pixels)`` of the steps timed since its last
     block: each after ``shadow`` (a world) simulated that frame for a camera of its own (the
-    ``loop`` condition), else back to back (``alone``)."""
+    ``loop`` condition), else back to back (``alone``); each after ``idle_s`` [s] of sleep."""
     for t, q, _ in frames:
         if shadow is not None:
             shadow.observe(t, q)
+        _idle(idle_s)
         ref.tick()
+
+
+def _idle(seconds: float) -> None:
+    """Sleep ``seconds`` [s] (none for 0), as a loop waiting for its camera's next frame."""
+    if seconds > 0.0:
+        time.sleep(seconds)
 
 
 # --------------------------------------------------------------------------- pink reference
@@ -744,8 +766,9 @@ def format_pink_table(pink: Sequence[PinkResult]) -> str:
             + _markdown(head, rows, right=3))
 
 
-def format_comparison(comparisons: Sequence[Comparison]) -> str:
-    """The "vs pink" section: ratio of medians per case, its target and PASS / MISS."""
+def format_comparison(comparisons: Sequence[Comparison], idle_s: float = 0.0) -> str:
+    """The "vs pink" section: ratio of medians per case, its target and PASS / MISS (``idle_s``
+    [s]: the sleep before each tick, said in the heading)."""
     head = ["robot", "law", "markers", "window [rev]", "solver", "regime", "ours", "pink",
             "ratio", "ours alone", "pink alone", "ratio alone", "target", "result"]
 
@@ -761,10 +784,12 @@ def format_comparison(comparisons: Sequence[Comparison]) -> str:
                      k.solver, k.regime, f"{c.ours_ms:.2f}", f"{c.pink_ms:.3f}", f"{c.ratio:.2f}",
                      cell(c.ours_alone_ms, 2), cell(c.pink_alone_ms, 3), cell(c.ratio_alone, 2),
                      target, result])
+    alone = (f"without one; every tick of both after {idle_s * 1e3:g} ms of sleep" if idle_s > 0
+             else "back to back")
     return ("vs pink [ms]: our full-step median / pink's step median (same robot, same backend; "
             "pink timed in blocks between blocks of the case's steps, under the same "
             "condition: ours, pink and ratio each after a simulated camera frame, the alone "
-            "columns back to back; PASS: both ratios within the target, which holds the "
+            f"columns {alone}; PASS: both ratios within the target, which holds the "
             "steps of the laws that keep traces; the classic law's is the floor)\n"
             + _markdown(head, rows, right=6))
 
@@ -773,14 +798,16 @@ def format_report(report: BenchReport) -> str:
     """Our table, then (when pink ran) the pink table and the "vs pink" section."""
     parts = [format_table(report.results)]
     if report.pink:
-        parts += [format_pink_table(report.pink), format_comparison(report.comparisons)]
+        parts += [format_pink_table(report.pink),
+                  format_comparison(report.comparisons, report.idle_s)]
     return "\n\n".join(parts)
 
 
 def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | None = None,
               progress: Callable[[BenchResult], None] | None = None, *, pink: bool = True,
               pink_progress: Callable[[PinkResult], None] | None = None,
-              skipped: Sequence[str] = (), pink_warmup: int = 60) -> BenchReport:
+              skipped: Sequence[str] = (), pink_warmup: int = 60, idle_s: float = 0.0
+              ) -> BenchReport:
     """Run every case, with (``pink=True``) the pink references of its robot and backend timed
     in blocks between its steps, in the loop and alone (see :func:`run_case`).
 
@@ -797,6 +824,7 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
         pink: time the pink references; skipped with one message when pink is missing.
         skipped: messages about what was left out before (missing backends), kept in the report.
         pink_warmup: untimed ticks of each reference before its first case.
+        idle_s: sleep [s] before each timed tick of both sides (see :func:`run_case`).
 
     Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do.
     """
@@ -821,7 +849,7 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
                             ref.tick(record=False)
                     references[case.robot, case.solver] = new
                 loop, alone = references[case.robot, case.solver]
-            res = run_case(case, ticks, pink=loop, pink_alone=alone)
+            res = run_case(case, ticks, pink=loop, pink_alone=alone, idle_s=idle_s)
             results.append(res)
             if progress is not None:
                 progress(res)
@@ -829,7 +857,7 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
     if pink_progress is not None:
         for p in refs:
             pink_progress(p)
-    report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes)
+    report = BenchReport(ticks, results, refs, compare_to_pink(results, refs), notes, idle_s)
     if json_path is not None:
         json_path.write_text(json.dumps(json_safe(report.as_dict()), indent=2))
     return report

@@ -158,6 +158,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError("--markers must be >= 3 and --windows > 0")
     if args.ticks < 1:
         raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
+    if not 0.0 <= args.idle < math.inf:
+        raise UsageError(f"--idle must be a finite number of ms >= 0, got {args.idle:g}")
     try:  # BenchCase's own checks, before any skip note is printed
         for regime in args.regimes:
             BenchCase(regime=regime)
@@ -194,7 +196,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
               f"median {med:.3f} ms, p90 {p90:.3f} ms, p99 {p99:.3f} ms", flush=True)
 
     report = run_bench(cases, args.ticks, args.json, progress, pink=not args.no_pink,
-                       pink_progress=pink_progress, skipped=skipped)
+                       pink_progress=pink_progress, skipped=skipped, idle_s=args.idle / 1e3)
     for note in report.skipped[len(skipped):]:
         print(f"armservo bench: {note}", file=sys.stderr)
     print()
@@ -349,6 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ticks", type=int, default=300,
                    help="timed ticks per case and per pink reference (after warm-up)")
     p.add_argument("--no-pink", action="store_true", help="do not run the pink reference")
+    p.add_argument("--idle", type=float, default=0.0, metavar="MS",
+                   help="sleep this long [ms] before each timed tick, ours and pink's alike, as "
+                        "a loop paced by its camera (33 at 30 fps; default 0: back to back)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.set_defaults(func=_cmd_bench)
 

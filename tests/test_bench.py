@@ -43,7 +43,8 @@ def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _fake_case(case: BenchCase, ticks: int = 300, rate: float = 1.0,
                pink: bench_mod.PinkReference | None = None,
-               pink_alone: bench_mod.PinkReference | None = None) -> BenchResult:
+               pink_alone: bench_mod.PinkReference | None = None, idle_s: float = 0.0
+               ) -> BenchResult:
     """Stand-in for :func:`run_case` where only the reporting is under test (no servo run)."""
     s = (1.0, 1.5, 2.0, 1.1)
     return BenchResult(case, ticks, {"step": s, "step_alone": (0.8, 1.2, 1.6, 0.9)}
@@ -353,13 +354,15 @@ def test_run_bench_report_is_json_ready(monkeypatch: pytest.MonkeyPatch) -> None
     report = run_bench([BenchCase("panda", 4)], ticks=3, skipped=["skipping x"])
     assert isinstance(report, BenchReport) and report.pink == []
     assert report.skipped[0] == "skipping x" and "pink reference skipped" in report.skipped[1]
-    assert set(report.as_dict()) == {"ticks", "cases", "pink", "vs_pink", "targets", "skipped"}
+    assert set(report.as_dict()) == {"ticks", "cases", "pink", "vs_pink", "targets", "skipped",
+                                     "idle_s"}
     assert "vs pink" not in format_report(report)
 
 
 @pytest.mark.parametrize("argv", [["--robots", "nope"], ["--solvers", "nosuch"], ["--markers", "2"],
                                   ["--markers", "x"], ["--ticks", "0"], ["--regimes", "cruise"],
-                                  ["--laws", "phase,nope"]])
+                                  ["--laws", "phase,nope"], ["--idle", "-1"], ["--idle", "nan"],
+                                  ["--idle", "inf"], ["--idle", "soon"]])
 def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     try:
         rc = cli.main(["bench", *argv])
@@ -368,3 +371,24 @@ def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFix
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
+
+
+def test_idle_sleeps_before_every_timed_tick_of_both_sides(monkeypatch: pytest.MonkeyPatch
+                                                           ) -> None:
+    """``--idle``: one sleep of that length before each timed step of ours (in the loop and
+    alone, not in the stages' replay) and each pink tick of both conditions; said in the
+    report and its JSON."""
+    pytest.importorskip("pink")
+    sleeps: list[float] = []
+    monkeypatch.setattr(bench_mod.time, "sleep", sleeps.append)
+    report = run_bench([BenchCase("panda", markers=4, regime="approach")], ticks=7, pink_warmup=2,
+                       idle_s=0.004)
+    [res] = report.results
+    assert res.ticks == 7 and res.pink is not None and res.pink_alone is not None
+    assert sleeps == [0.004] * (4 * 7)  # ours and pink's, in the loop and alone
+    assert report.as_dict()["idle_s"] == 0.004
+    assert "alone columns without one; every tick of both after 4 ms of sleep" in \
+        format_report(report)
+    sleeps.clear()
+    run_bench([BenchCase("panda", markers=4, regime="approach")], ticks=3, pink=False)
+    assert sleeps == []  # (0: back to back)
