@@ -321,6 +321,27 @@ def test_cli_bench_no_pink_flag(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 @pytest.mark.usefixtures("fake_cases")
+def test_cli_bench_idle_is_in_ms(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--idle 33`` reaches every case as 0.033 s and the JSON says so; the default is 0."""
+    seen: list[float] = []
+
+    def fake(case: BenchCase, ticks: int = 300, *_: object, idle_s: float = 0.0, **__: object
+             ) -> BenchResult:
+        seen.append(idle_s)
+        return _fake_case(case, ticks)
+
+    monkeypatch.setattr(bench_mod, "run_case", fake)
+    out = tmp_path / "bench.json"
+    base = ["bench", "--robots", "panda", "--markers", "4,16", "--solvers", "osqp",
+            "--regimes", "goal", "--ticks", "3", "--no-pink", "--json", str(out)]
+    assert cli.main([*base, "--idle", "33"]) == 0
+    assert seen == [0.033, 0.033] and json.loads(out.read_text())["idle_s"] == 0.033
+    seen.clear()
+    assert cli.main(base) == 0
+    assert seen == [0.0, 0.0] and json.loads(out.read_text())["idle_s"] == 0.0
+
+
+@pytest.mark.usefixtures("fake_cases")
 def test_cli_bench_carries_fits_unless_told_not_to(capsys: pytest.CaptureFixture[str]) -> None:
     """The bench times the servo as it runs by default (carried fits); --no-carry refits."""
     base = ["bench", "--robots", "panda", "--markers", "4", "--solvers", "osqp",
