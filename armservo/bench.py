@@ -35,8 +35,7 @@ its camera does. On the 2-core virtual machine these figures come from, a tick's
 on how long the machine did something else before it, not only on what: after a 4 ms busy
 loop that touches no data, the next 64-marker fold took 100-160 µs instead of 58; after 33 ms
 of sleep (a 30 fps camera's wait) 380-540 µs, and pink's daqp tick 610-680 µs instead of
-99-116.
-Back to back, each tick runs on what the last one left in the caches.
+99-116. Back to back, each tick runs on what the last one left in the caches.
 
 Speed claims come from here, never from timed assertions in tests.
 """

@@ -902,22 +902,7 @@ def _projective_scores(mom: FloatArray, weight: FloatArray, ms0: FloatArray, out
             for i in range(3):
                 for j in range(3):
                     M[i, j] = (adj[i, 0] * S[0, j] + adj[i, 1] * S[1, j] + adj[i, 2] * S[2, j]) / det
-            mean = (M[0, 0] + M[1, 1] + M[2, 2]) / 3.0
-            for i in range(3):
-                M[i, i] -= mean
-            b2 = 0.0  # tr(B²)
-            for i in range(3):
-                for j in range(3):
-                    b2 += M[i, j] * M[j, i]
-            p = math.sqrt(max(b2, 0.0) / 6.0)
-            lam = mean
-            if p > 0.0:
-                r = 0.5 * _det(M / p)
-                if r < -1.0:
-                    r = -1.0
-                elif r > 1.0:
-                    r = 1.0
-                lam = mean + 2.0 * p * math.cos(math.acos(r) / 3.0 + TWO_PI / 3.0)
+            lam = _sym3_eigvals(M)[0]  # (M similar to a symmetric matrix: the same formula)
             if det <= 1e-12 * (Q[0, 0] + Q[1, 1] + Q[2, 2]) ** 3:
                 lam = ms0[k]
             elif lam < 0.0:
@@ -936,14 +921,6 @@ def _adjugate(A: FloatArray, adj: FloatArray) -> float:
     adj[1, 0], adj[1, 1], adj[1, 2] = f * g - d * i, a * i - c * g, c * d - a * f
     adj[2, 0], adj[2, 1], adj[2, 2] = d * h - e * g, b * g - a * h, a * e - b * d
     return a * adj[0, 0] + b * adj[1, 0] + c * adj[2, 0]
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _det(A: FloatArray) -> float:
-    """Determinant of a 3x3 matrix (closed form)."""
-    return (A[0, 0] * (A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-            - A[0, 1] * (A[1, 0] * A[2, 2] - A[1, 2] * A[2, 0])
-            + A[0, 2] * (A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]))
 
 
 def _rms(err: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -1074,23 +1051,28 @@ def fit_trajectories(
 
 @numba.njit(cache=True, error_model="numpy")
 def _sym3_eigvals(A: FloatArray) -> tuple[float, float, float]:
-    """The eigenvalues of a symmetric 3x3 A, ascending, in closed form (Smith 1961, as in
-    :func:`_projective_scores`): ``m = tr A / 3``, ``B = A - m I``, ``p = √(tr(B²)/6)``,
+    """The eigenvalues of a symmetric 3x3 A, ascending, in closed form (Smith 1961; also the
+    smallest of :func:`_projective_scores`' ``Q⁻¹S``): ``m = tr A / 3``, ``B = A - m I``, ``p = √(tr(B²)/6)``,
     ``r = det(B/p)/2``, ``λ = m + 2p cos(acos(r)/3 + 2πj/3)``. Absolute error ~1e-16·‖A‖ for an
     eigenvalue apart from the others (near a double root, ~1e-8·‖A‖ on the two close ones)."""
     m = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
-    b2 = 0.0  # tr(B²)
-    for i in range(3):
-        for j in range(3):
-            b2 += (A[i, j] - (m if i == j else 0.0)) * (A[j, i] - (m if i == j else 0.0))
+    b00, b01, b02 = A[0, 0] - m, A[0, 1], A[0, 2]
+    b10, b11, b12 = A[1, 0], A[1, 1] - m, A[1, 2]
+    b20, b21, b22 = A[2, 0], A[2, 1], A[2, 2] - m
+    b2 = (b00 * b00 + b01 * b10 + b02 * b20 + b10 * b01 + b11 * b11 + b12 * b21  # tr(B²)
+          + b20 * b02 + b21 * b12 + b22 * b22)
     p = math.sqrt(max(b2, 0.0) / 6.0)
     if not p > 0.0:
         return m, m, m
-    B = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            B[i, j] = (A[i, j] - (m if i == j else 0.0)) / p
-    r = min(max(0.5 * _det(B), -1.0), 1.0)
+    b00, b01, b02, b10, b11, b12, b20, b21, b22 = (b00 / p, b01 / p, b02 / p, b10 / p, b11 / p,
+                                                   b12 / p, b20 / p, b21 / p, b22 / p)
+    det = (b00 * (b11 * b22 - b12 * b21) - b01 * (b10 * b22 - b12 * b20)
+           + b02 * (b10 * b21 - b11 * b20))
+    r = 0.5 * det
+    if r < -1.0:  # (not min/max: a NaN stays NaN)
+        r = -1.0
+    elif r > 1.0:
+        r = 1.0
     phi = math.acos(r) / 3.0
     hi = m + 2.0 * p * math.cos(phi)
     lo = m + 2.0 * p * math.cos(phi + TWO_PI / 3.0)
