@@ -1052,9 +1052,10 @@ def fit_trajectories(
 @numba.njit(cache=True, error_model="numpy")
 def _sym3_eigvals(A: FloatArray) -> tuple[float, float, float]:
     """The eigenvalues of a symmetric 3x3 A, ascending, in closed form (Smith 1961; also the
-    smallest of :func:`_projective_scores`' ``Q⁻¹S``): ``m = tr A / 3``, ``B = A - m I``, ``p = √(tr(B²)/6)``,
-    ``r = det(B/p)/2``, ``λ = m + 2p cos(acos(r)/3 + 2πj/3)``. Absolute error ~1e-16·‖A‖ for an
-    eigenvalue apart from the others (near a double root, ~1e-8·‖A‖ on the two close ones)."""
+    smallest of :func:`_projective_scores`' ``Q⁻¹S``): ``m = tr A / 3``, ``B = A - m I``,
+    ``p = √(tr(B²)/6)``, ``r = det(B/p)/2``, ``λ = m + 2p cos(acos(r)/3 + 2πj/3)``. Absolute
+    error ~1e-16·‖A‖ for an eigenvalue apart from the others (near a double root, ~1e-8·‖A‖ on
+    the two close ones)."""
     m = (A[0, 0] + A[1, 1] + A[2, 2]) / 3.0
     b00, b01, b02 = A[0, 0] - m, A[0, 1], A[0, 2]
     b10, b11, b12 = A[1, 0], A[1, 1] - m, A[1, 2]
@@ -1128,7 +1129,8 @@ def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
     params, ok = np.zeros((k, 3, 3)), np.zeros(k, dtype=np.bool_)
     Q, X, Y, R = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     L, Li, Z, S = np.zeros((3, 3)), np.zeros((3, 3)), np.empty((3, 6)), np.empty((3, 3))
-    W, H, y, h3 = np.empty((3, 3)), np.empty((3, 3)), np.empty(3), np.empty(3)
+    W, H, Qi = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    y, h3 = np.empty(3), np.empty(3)
     for m in range(k):
         if not all_finite(mom[m]):
             continue  # (overflowing samples: flagged, never given to the eigensolver)
@@ -1158,15 +1160,18 @@ def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
                 for c in range(j, i):
                     acc -= L[i, c] * Li[c, j]
                 Li[i, j] = acc / L[i, i]
-        for i in range(3):  # Z = Q⁻¹ [X | Y] = L⁻ᵀ (L⁻¹ [X | Y])
+        for i in range(3):  # Q⁻¹ = L⁻ᵀ L⁻¹
+            for c in range(3):
+                acc = 0.0
+                for a in range(3):
+                    acc += Li[a, i] * Li[a, c]
+                Qi[i, c] = acc
+        for i in range(3):  # Z = Q⁻¹ [X | Y]
             for j in range(3):
                 zx = zy = 0.0
                 for c in range(3):
-                    qi = 0.0  # (Q⁻¹)[i, c] = Σ_a Li[a, i] Li[a, c]
-                    for a in range(3):
-                        qi += Li[a, i] * Li[a, c]
-                    zx += qi * X[c, j]
-                    zy += qi * Y[c, j]
+                    zx += Qi[i, c] * X[c, j]
+                    zy += Qi[i, c] * Y[c, j]
                 Z[i, j], Z[i, 3 + j] = zx, zy
         for i in range(3):
             for j in range(3):
