@@ -317,16 +317,18 @@ def still_markers(xy: ArrayLike, still_tol: float) -> NDArray[np.bool_]:
     within ``still_tol`` (:func:`_spread_centred`) or, under more pixel noise than that, white
     noise (:func:`_white`). For samples from a still camera (see :func:`estimate_omega`)."""
     arr, mask = _check_xy(xy)
-    mean, cnt = _masked_mean(arr, mask)
-    return _still(arr, mask, mean, cnt, still_tol)
+    mean, _, spread, _ = _stats(arr, mask)
+    return _still(arr, mask, mean, spread, still_tol)
 
 
-def _still(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, cnt: NDArray[np.int64],
+def _still(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray, spread: FloatArray,
            still_tol: float, white: bool = True) -> NDArray[np.bool_]:
-    """:func:`still_markers` of checked samples (``white=False``: the spread test only)."""
-    d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
-    still = _spread_centred(d, cnt) < still_tol
-    return still | _white(d, mask) if white else still
+    """:func:`still_markers` of checked samples of that mean and spread (:func:`_stats`;
+    ``white=False``: the spread test only)."""
+    still = spread < still_tol
+    if not white or still.all():
+        return still
+    return still | _white(np.where(mask[..., None], arr - mean[:, None, :], 0.0), mask)
 
 
 def _coverage(phase: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
@@ -375,24 +377,26 @@ def _monomials(phase: FloatArray) -> FloatArray:
 
 
 def _basis_t(c: FloatArray, s: FloatArray) -> FloatArray:
-    """Phase monomials ``[1, c, s, c², cs, s²]`` of (g, n) cosines/sines as (g, 6, n)."""
-    out = np.empty((c.shape[0], 6, c.shape[1]))
-    out[:, 0] = 1.0
-    out[:, 1] = c
-    out[:, 2] = s
-    np.multiply(c, c, out=out[:, 3])
-    np.multiply(c, s, out=out[:, 4])
-    np.multiply(s, s, out=out[:, 5])
+    """The varying phase monomials ``[c, s, c² - s², 2cs]`` (cos φ, sin φ, cos 2φ, sin 2φ) of
+    (g, n) cosines/sines as (g, 4, n)."""
+    out = np.empty((c.shape[0], 4, c.shape[1]))
+    out[:, 0] = c
+    out[:, 1] = s
+    np.subtract(c * c, s * s, out=out[:, 2])
+    np.multiply(2.0 * c, s, out=out[:, 3])
     return out
 
 
 def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
-    """``_monomials(ω_g t_n)`` laid out (g, 6, n); on a uniform ω grid by complex recurrence.
+    """:func:`_basis_t` of ``φ = ω_g t_n`` laid out (g, 4, n); on a uniform ω grid by complex
+    recurrence.
 
     ``e^{iω_g t} = e^{iω_0 t} (e^{iΔω t})^g`` by a running product (:func:`_recurrence_basis`):
     one transcendental pair per sample instead of one per (ω, sample), error ~g·1e-16. The
-    (g, 6, n) layout makes the moments one GEMM with no transposed copy (see
-    :class:`_Objective`).
+    (g, 4, n) layout makes the moments one GEMM with no transposed copy (see
+    :class:`_Objective`). The monomials ``[1, c, s, c², cs, s²]`` of the moments are
+    ``1``, these four and ``c² = (1 + cos 2φ)/2``, ``cs = sin 2φ / 2``, ``s² = (1 - cos 2φ)/2``:
+    the constant's moments do not depend on ω, and the GEMM is a third shorter.
     """
     g = omegas.size
     d = float(omegas[1] - omegas[0]) if g > 1 else 0.0
@@ -402,7 +406,7 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
     if not uniform:
         ph = omegas[:, None] * t[None, :]
         return _basis_t(np.cos(ph), np.sin(ph))
-    out = np.empty((g, 6, t.size))
+    out = np.empty((g, 4, t.size))
     _recurrence_basis(np.exp(1j * omegas[0] * t), np.exp(1j * d * t), out)
     return out
 
@@ -410,8 +414,8 @@ def _grid_monomials(omegas: FloatArray, t: FloatArray) -> FloatArray:
 @numba.njit(cache=True, error_model="numpy")
 def _recurrence_basis(z0: NDArray[np.complex128], dz: NDArray[np.complex128], out: FloatArray
                       ) -> None:
-    """``[1, c, s, c², cs, s²]`` of ``z_j = z0 dz^j`` (``c + i s``; z0, dz (n,)) into ``out``
-    (g, 6, n), each z_j the product ``z_{j-1} dz``, as numpy's ``cumprod`` of the same factors
+    """``[c, s, c² - s², 2cs]`` of ``z_j = z0 dz^j`` (``c + i s``; z0, dz (n,)) into ``out``
+    (g, 4, n), each z_j the product ``z_{j-1} dz``, as numpy's ``cumprod`` of the same factors
     forms it (to half an ulp a step: numpy's complex multiply rounds differently on some array
     lengths); compiled (a complex (g, n) cumprod and six (g, n) copies before)."""
     z = z0.copy()
@@ -420,12 +424,27 @@ def _recurrence_basis(z0: NDArray[np.complex128], dz: NDArray[np.complex128], ou
             if j > 0:
                 z[i] = z[i] * dz[i]
             c, s = z[i].real, z[i].imag
-            out[j, 0, i] = 1.0
-            out[j, 1, i] = c
-            out[j, 2, i] = s
-            out[j, 3, i] = c * c
-            out[j, 4, i] = c * s
-            out[j, 5, i] = s * s
+            out[j, 0, i] = c
+            out[j, 1, i] = s
+            out[j, 2, i] = c * c - s * s
+            out[j, 3, i] = 2.0 * c * s
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _expand_moments(m4: FloatArray, m1: FloatArray, out: FloatArray) -> None:
+    """The moments (g, k, f, 6) over ``[1, c, s, c², cs, s²]`` into ``out``, from those ``m4``
+    (g, 4, k, f) over :func:`_basis_t`'s ``[c, s, cos 2φ, sin 2φ]`` and ``m1`` (k, f) over the
+    constant; compiled."""
+    for g in range(m4.shape[0]):
+        for k in range(m4.shape[2]):
+            for f in range(m4.shape[3]):
+                one, c2 = m1[k, f], m4[g, 2, k, f]
+                out[g, k, f, 0] = one
+                out[g, k, f, 1] = m4[g, 0, k, f]
+                out[g, k, f, 2] = m4[g, 1, k, f]
+                out[g, k, f, 3] = 0.5 * (one + c2)
+                out[g, k, f, 4] = 0.5 * m4[g, 3, k, f]
+                out[g, k, f, 5] = 0.5 * (one - c2)
 
 
 def _moments(mono: FloatArray, F: FloatArray) -> FloatArray:
@@ -437,19 +456,6 @@ def _ridge(A: FloatArray) -> FloatArray:
     """``A + ρ I``, ρ = 1e-12·trace(A) (+tiny): batched solves never meet an exactly singular A."""
     tr = np.trace(A, axis1=-2, axis2=-1)
     return A + (_RIDGE * tr + 1e-300)[..., None, None] * np.eye(A.shape[-1])
-
-
-def _hartley(
-    xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Hartley-normalised samples (centroid 0, mean distance √2; missing rows 0), scales σ (k,).
-
-    ``x̂ = σ (x - mean)``. A marker whose samples all coincide gets σ = 1 (its x̂ are all 0).
-    """
-    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
-    mean_dist = np.sum(np.hypot(d[..., 0], d[..., 1]), axis=1) / np.maximum(mask.sum(axis=1), 1)
-    sigma = np.where(mean_dist > 1e-300, math.sqrt(2.0) / np.maximum(mean_dist, 1e-300), 1.0)
-    return d * sigma[:, None, None], sigma
 
 
 # --------------------------------------------------------------------------------------------------
@@ -1222,16 +1228,13 @@ def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _projective_moments(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray,
-                        mean: FloatArray, cnt: NDArray[np.int64], spread: FloatArray,
-                        sigma: FloatArray, mom: FloatArray) -> None:
-    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)) at phases with
-    cosines and sines ``c, s`` (n,): the count and mean of its samples (``cnt`` (k,), ``mean``
-    (k, 2), 0 if none), their spread (``spread`` (k,), :func:`_spread_centred`), their Hartley
-    scale (``sigma`` (k,), :func:`_hartley`) and the moments ``mom`` (k, 4, 6) of the weights
-    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of the normalised samples ``x̂ = σ (x - mean)`` over the phase
-    monomials ``[1, c, s, c², cs, s²]`` (see :func:`_projective_scores`); compiled, three passes
-    over each marker's samples (a dozen (k, n, 2) numpy passes and a GEMM before)."""
+def _sample_stats(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray,
+                  cnt: NDArray[np.int64], spread: FloatArray, sigma: FloatArray) -> None:
+    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)): the count and mean
+    of its samples (``cnt`` (k,), ``mean`` (k, 2), 0 if none or not finite), their spread
+    (``spread`` (k,), :func:`_spread_centred`) and their Hartley scale (``sigma`` (k,),
+    Hartley: √2 over the mean distance to the mean, 1 if that is 0); compiled, two
+    passes over each marker's samples."""
     for k in range(arr.shape[0]):
         n, sx, sy = 0, 0.0, 0.0
         for j in range(arr.shape[1]):
@@ -1254,17 +1257,95 @@ def _projective_moments(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray,
         sxx, syy, sxy, dist = sxx / m, syy / m, sxy / m, dist / m
         lam = 0.5 * (sxx + syy) + math.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
         spread[k] = math.sqrt(max(lam, 0.0))
-        sig = math.sqrt(2.0) / dist if dist > 1e-300 else 1.0
-        sigma[k] = sig
-        mom[k] = 0.0
+        sigma[k] = math.sqrt(2.0) / dist if dist > 1e-300 else 1.0
+
+
+def _stats(arr: FloatArray, mask: NDArray[np.bool_]
+           ) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray]:
+    """:func:`_sample_stats` as new arrays: mean (k, 2), count (k,), spread (k,), sigma (k,)."""
+    k = arr.shape[0]
+    out = np.empty((k, 2)), np.empty(k, dtype=np.int64), np.empty(k), np.empty(k)
+    # (contiguous: a decimated window's gathers are not, and one layout is one compile)
+    _sample_stats(np.ascontiguousarray(arr), np.ascontiguousarray(mask), *out)
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _hartley_weights(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray,
+                     sigma: FloatArray, F: FloatArray, ms0: FloatArray) -> None:
+    """The per-sample weights of the projective objective (see :class:`_Objective`) into ``F``
+    (n, 4k): ``[w, x̂, ŷ, x̂² + ŷ²]`` of marker k at columns 4k..4k+3 for the Hartley-normalised
+    samples ``x̂ = σ (x - mean)`` (0 where not ``mask``), and their mean square ``ms0`` (k,);
+    compiled (ten (k, n, ·) numpy passes and a transposed copy before)."""
+    for k in range(arr.shape[0]):
+        sig, mx, my = sigma[k], mean[k, 0], mean[k, 1]
+        sq, n = 0.0, 0
+        for j in range(arr.shape[1]):
+            if mask[k, j]:
+                x, y = sig * (arr[k, j, 0] - mx), sig * (arr[k, j, 1] - my)
+                rho = x * x + y * y
+                F[j, 4 * k], F[j, 4 * k + 1], F[j, 4 * k + 2], F[j, 4 * k + 3] = 1.0, x, y, rho
+                sq += rho
+                n += 1
+            else:
+                F[j, 4 * k] = F[j, 4 * k + 1] = F[j, 4 * k + 2] = F[j, 4 * k + 3] = 0.0
+        ms0[k] = sq / max(n, 1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _projective_moments(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray,
+                        mean: FloatArray, cnt: NDArray[np.int64], spread: FloatArray,
+                        sigma: FloatArray, mom: FloatArray) -> None:
+    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)) at phases with
+    cosines and sines ``c, s`` (n,): :func:`_sample_stats` and the moments ``mom`` (k, 4, 6) of the weights
+    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of the normalised samples ``x̂ = σ (x - mean)`` over the phase
+    monomials ``[1, c, s, c², cs, s²]`` (see :func:`_projective_scores`); compiled, three passes
+    over each marker's samples (a dozen (k, n, 2) numpy passes and a GEMM before)."""
+    _sample_stats(arr, mask, mean, cnt, spread, sigma)
+    for k in range(arr.shape[0]):
+        n, mx, my, sig = cnt[k], mean[k, 0], mean[k, 1], sigma[k]
+        # (24 scalar sums, not mom[k] itself: they stay in registers, at twice the speed)
+        q1 = q2 = q3 = q4 = q5 = 0.0
+        x0 = x1 = x2 = x3 = x4 = x5 = 0.0
+        y0 = y1 = y2 = y3 = y4 = y5 = 0.0
+        r0 = r1 = r2 = r3 = r4 = r5 = 0.0
         for j in range(arr.shape[1]):
             if mask[k, j]:
                 x, y = sig * (arr[k, j, 0] - mx), sig * (arr[k, j, 1] - my)
                 cj, sj = c[j], s[j]
-                mono = (1.0, cj, sj, cj * cj, cj * sj, sj * sj)
-                for f, v in enumerate((1.0, x, y, x * x + y * y)):
-                    for i in range(6):
-                        mom[k, f, i] += v * mono[i]
+                cc, cs, ss = cj * cj, cj * sj, sj * sj
+                rho = x * x + y * y
+                q1 += cj
+                q2 += sj
+                q3 += cc
+                q4 += cs
+                q5 += ss
+                x0 += x
+                x1 += x * cj
+                x2 += x * sj
+                x3 += x * cc
+                x4 += x * cs
+                x5 += x * ss
+                y0 += y
+                y1 += y * cj
+                y2 += y * sj
+                y3 += y * cc
+                y4 += y * cs
+                y5 += y * ss
+                r0 += rho
+                r1 += rho * cj
+                r2 += rho * sj
+                r3 += rho * cc
+                r4 += rho * cs
+                r5 += rho * ss
+        mom[k, 0, 0], mom[k, 0, 1], mom[k, 0, 2] = float(n), q1, q2
+        mom[k, 0, 3], mom[k, 0, 4], mom[k, 0, 5] = q3, q4, q5
+        mom[k, 1, 0], mom[k, 1, 1], mom[k, 1, 2] = x0, x1, x2
+        mom[k, 1, 3], mom[k, 1, 4], mom[k, 1, 5] = x3, x4, x5
+        mom[k, 2, 0], mom[k, 2, 1], mom[k, 2, 2] = y0, y1, y2
+        mom[k, 2, 3], mom[k, 2, 4], mom[k, 2, 5] = y3, y4, y5
+        mom[k, 3, 0], mom[k, 3, 1], mom[k, 3, 2] = r0, r1, r2
+        mom[k, 3, 3], mom[k, 3, 4], mom[k, 3, 5] = r3, r4, r5
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -1382,33 +1463,37 @@ class _Objective:
         self.model = model
         seen = mask.any(axis=0)
         self.tc = t - (np.mean(t[seen]) if seen.any() else 0.0)  # phase origin is irrelevant
-        mean, cnt = _masked_mean(arr, mask)
-        w = mask.astype(float)
         self.n_total = max(int(mask.sum()), 1)
         k, n = mask.shape
+        # The per-sample weights do not depend on ω: lay them out once as (n, k·f) so that the
+        # moments of every ω, marker and weight are one GEMM per call.
         if model == "harmonic":
+            mean, cnt = _masked_mean(arr, mask)
             x = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
             self.ss = float(np.sum(x * x))
             self.weight = np.ones(k)
-            F = [w, x[..., 0], x[..., 1]]  # x is 0 on missing rows: x·w = x
+            F = [mask.astype(float), x[..., 0], x[..., 1]]  # x is 0 on missing rows: x·w = x
+            self.F = np.ascontiguousarray(np.stack(F, axis=-1).transpose(1, 0, 2).reshape(n, -1))
         else:
-            x, sigma = _hartley(arr, mask, mean)
+            mean, cnt, _, sigma = _stats(arr, mask)
             self.weight = cnt / sigma / sigma  # not / σ²: σ ~ 1e200 for a still marker would overflow
-            self.ms0 = np.sum(x * x, axis=(1, 2)) / np.maximum(cnt, 1)
-            F = [w, x[..., 0], x[..., 1], np.sum(x * x, axis=-1)]
-        # The per-sample weights do not depend on ω: lay them out once as (n, k·f) so that the
-        # moments of every ω, marker and weight are one GEMM per call.
-        self.n_weights = len(F)
-        self.F = np.ascontiguousarray(np.stack(F, axis=-1).transpose(1, 0, 2).reshape(n, -1))
+            self.ms0, self.F = np.empty(k), np.empty((n, 4 * k))
+            _hartley_weights(np.ascontiguousarray(arr), np.ascontiguousarray(mask), mean, sigma,
+                             self.F, self.ms0)
+        self.n_weights = 3 if model == "harmonic" else 4
+        self.F1 = self.F.sum(axis=0).reshape(k, self.n_weights)  # the constant monomial's moments
         # bound the batch: (g, 6, n) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
         self.chunk = max(1, min(8192 // max(k, 1), 32768 // max(t.size, 1)))
         self.n_evaluations = 0
 
     def _moments(self, mono: FloatArray) -> FloatArray:
-        """``Σ_n F[n, k, f] mono[g, m, n]`` -> (g, k, f, 6) for monomials (g, 6, n)."""
+        """``Σ_n F[n, k, f] mono[g, m, n]`` over ``[1, c, s, c², cs, s²]`` -> (g, k, f, 6) from
+        :func:`_grid_monomials`' (g, 4, n)."""
         g, _, n = mono.shape
-        mom = (mono.reshape(g * 6, n) @ self.F).reshape(g, 6, -1, self.n_weights)
-        return mom.transpose(0, 2, 3, 1)
+        m4 = (mono.reshape(g * 4, n) @ self.F).reshape(g, 4, -1, self.n_weights)
+        out = np.empty((g, m4.shape[2], self.n_weights, 6))
+        _expand_moments(m4, self.F1, out)
+        return out
 
     def __call__(self, omegas: ArrayLike) -> FloatArray:
         om = np.atleast_1d(np.asarray(omegas, dtype=float))
@@ -1651,11 +1736,11 @@ def estimate_omega(
         raise ValueError("oversample must be positive")
     tt, arr, mask = _check_window(t, xy)
     fallback = float(omega_init) if omega_init is not None and math.isfinite(omega_init) else 0.0
-    mean, cnt = _masked_mean(arr, mask)
+    mean, cnt, spread, _ = _stats(arr, mask)
     moving = cnt >= 2
     if not moving.any():
         return OmegaEstimate(fallback, math.inf, FitStatus.TOO_FEW_SAMPLES, 0)
-    if np.all(_still(arr, mask, mean, cnt, still_tol, white_still)[moving]):
+    if np.all(_still(arr, mask, mean, spread, still_tol, white_still)[moving]):
         res = _rms(arr - mean[:, None, :], mask)
         pooled = float(np.sqrt(np.sum(res**2 * cnt) / max(int(cnt.sum()), 1)))
         return OmegaEstimate(0.0, pooled, FitStatus.STILL, 0)

@@ -134,13 +134,19 @@ def add_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: Floa
     check_shape(c, (k, 3, 3), "c")
     accumulate_ray_sums(A, c, rays, np.ascontiguousarray(positions, dtype=float),
                         *cos_sin(np.asarray(phases, dtype=float)))
+    mirror_lower(A)
+
+
+#: The index of the distinct entry of a symmetric 3x3 (u uᵀ or P) among its six, in the order
+#: (0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2).
+_SYM6 = np.array([[0, 1, 3], [1, 2, 4], [3, 4, 5]])
 
 
 @numba.njit(cache=True, error_model="numpy")
 def cos_sin(phases: FloatArray) -> tuple[FloatArray, FloatArray]:
     """``cos φ, sin φ`` of phases (n,) [rad] by ``math``: compiled code's own (numpy's ufuncs
     may take SIMD routines, whose last bit can differ), the same bits wherever the sums of
-    :func:`accumulate_ray_sums` are added to."""
+    :func:`accumulate_ray_sums` and :func:`add_ray_sums` are added to."""
     c, s = np.empty(phases.shape[0]), np.empty(phases.shape[0])
     for j in range(phases.shape[0]):
         c[j], s[j] = math.cos(phases[j]), math.sin(phases[j])
@@ -151,41 +157,69 @@ def cos_sin(phases: FloatArray) -> tuple[FloatArray, FloatArray]:
 def accumulate_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, positions: FloatArray,
                         cos_ph: FloatArray, sin_ph: FloatArray) -> None:
     """The loops of :func:`add_ray_sums` (``cos φ``, ``sin φ`` of the frames' phases given),
-    compiled: a frame and a marker at a time (numpy's version spent 40 µs of a 16-marker frame
-    on allocating and broadcasting (9, n, k) temporaries). Shapes unchecked: for the traces'
-    own arrays, every frame."""
+    compiled. Every entry of A and c is a sum over the samples of a phase monomial ``u_a u_b``
+    (six distinct: c², cs, s², c, s, 1) times a term of the ray (six distinct of the symmetric
+    ``P``, formed so bit for bit, ``P_il = δ_il - (r_i r_l) / rᵀr``, and three of ``P p``): a
+    marker at a time, its 6 x 9 sums are a small array that each sample adds an outer product
+    to, nine contiguous entries per monomial, which the compiler vectorises (summing the 81
+    entries of A and 9 of c in place, a frame at a time, took 2.3x as long over a 64-marker
+    window; numpy's version spent 40 µs of a 16-marker frame on allocating and broadcasting
+    (9, n, k) temporaries). Only A's lower triangle (the entries ``[i, j]``, j <= i, that
+    :func:`solve_orbits` reads) is read and written: :func:`mirror_lower` makes A whole
+    (:func:`add_ray_sums` does). Shapes unchecked: for the traces' own arrays, every frame."""
     k, n = rays.shape[0], rays.shape[1]
-    P = np.empty((3, 3))
-    Pp = np.empty(3)
-    uu = np.empty((3, 3))
+    mono = np.empty((n, 6))
     for j in range(n):
         u0, u1 = cos_ph[j], sin_ph[j]
-        uu[0, 0], uu[0, 1], uu[0, 2] = u0 * u0, u0 * u1, u0
-        uu[1, 1], uu[1, 2], uu[2, 2] = u1 * u1, u1, 1.0
-        uu[1, 0], uu[2, 0], uu[2, 1] = uu[0, 1], uu[0, 2], uu[1, 2]
-        p0, p1, p2 = positions[j, 0], positions[j, 1], positions[j, 2]
-        for m in range(k):
+        mono[j, 0], mono[j, 1], mono[j, 2] = u0 * u0, u1 * u0, u1 * u1
+        mono[j, 3], mono[j, 4], mono[j, 5] = u0, u1, 1.0
+    acc = np.zeros((6, 9))  # [monomial, ray term]; the P p terms of c², cs, s² unused
+    for m in range(k):
+        for a in range(3):  # the sums so far, each from one of its places
+            for b in range(a + 1):
+                for i in range(3):
+                    for col in range(i + 1):
+                        acc[_SYM6[a, b], _SYM6[i, col]] = A[m, 3 * a + i, 3 * b + col]
+            for i in range(3):
+                acc[_SYM6[2, a], 6 + i] = c[m, a, i]
+        for j in range(n):
             r0, r1, r2 = rays[m, j, 0], rays[m, j, 1], rays[m, j, 2]
             if r2 != r2:  # unseen (NaN)
                 continue
             w = 1.0 / (r0 * r0 + r1 * r1 + r2 * r2)
-            rw = (r0 * w, r1 * w, r2 * w)
-            r = (r0, r1, r2)
-            for i in range(3):
-                for col in range(3):
-                    P[i, col] = (1.0 if i == col else 0.0) - r[i] * rw[col]
-            Pp[0] = P[0, 0] * p0 + P[0, 1] * p1 + P[0, 2] * p2
-            Pp[1] = P[1, 0] * p0 + P[1, 1] * p1 + P[1, 2] * p2
-            Pp[2] = P[2, 0] * p0 + P[2, 1] * p1 + P[2, 2] * p2
-            for a in range(3):
-                for b in range(3):
-                    ub = uu[a, b]
-                    for i in range(3):
-                        for col in range(3):
-                            A[m, 3 * a + i, 3 * b + col] += ub * P[i, col]
-                ua = uu[a, 2]
+            q00, q11, q22 = 1.0 - r0 * r0 * w, 1.0 - r1 * r1 * w, 1.0 - r2 * r2 * w
+            q10, q20, q21 = -(r1 * r0) * w, -(r2 * r0) * w, -(r2 * r1) * w
+            p0, p1, p2 = positions[j, 0], positions[j, 1], positions[j, 2]
+            t6 = q00 * p0 + q10 * p1 + q20 * p2
+            t7 = q10 * p0 + q11 * p1 + q21 * p2
+            t8 = q20 * p0 + q21 * p1 + q22 * p2
+            for a in range(6):
+                u, row = mono[j, a], acc[a]
+                row[0] += u * q00
+                row[1] += u * q10
+                row[2] += u * q11
+                row[3] += u * q20
+                row[4] += u * q21
+                row[5] += u * q22
+                row[6] += u * t6
+                row[7] += u * t7
+                row[8] += u * t8
+        for a in range(3):
+            for b in range(a + 1):
                 for i in range(3):
-                    c[m, a, i] += ua * Pp[i]
+                    for col in range(i + 1 if a == b else 3):
+                        A[m, 3 * a + i, 3 * b + col] = acc[_SYM6[a, b], _SYM6[i, col]]
+            for i in range(3):
+                c[m, a, i] = acc[_SYM6[2, a], 6 + i]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def mirror_lower(A: FloatArray) -> None:
+    """Copy the lower triangle of each of the (k, 9, 9) matrices ``A`` to its upper one."""
+    for m in range(A.shape[0]):
+        for i in range(9):
+            for col in range(i):
+                A[m, col, i] = A[m, i, col]
 
 
 def orbits_from_rays(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: float

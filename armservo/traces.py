@@ -39,7 +39,6 @@ from armservo.orbits import (
     cos_sin,
     in_camera,
     ray_sums,
-    reference_depths,
     solve_orbits,
     world_orbits,
 )
@@ -229,51 +228,86 @@ def _compensate(rays: FloatArray, Z: FloatArray, positions: FloatArray, p: Float
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _orbit_depths(M: FloatArray, U: FloatArray, rays: FloatArray, positions: FloatArray,
-                  valid: NDArray[np.bool_], base: FloatArray, Z: FloatArray,
-                  ok: NDArray[np.bool_]) -> None:
-    """The depths (k, n) [m] of :meth:`TraceEstimator._depths` into Z: each sample's along its
-    capture ray ``r`` (k, n, 3) from ``p_j`` (n, 3), the projection ``(X - p_j)·r / r·r`` of its
-    orbit point ``X = M_k U_j`` (M (k, 3, 3), U = [cos φ, sin φ, 1] (3, n)), where that point
-    lies within :data:`_RAY_TOL` · Z of the ray and Z > 5 cm for a ``valid`` marker (``ok``
-    (k, n) True), else ``base`` (k, n); compiled (eight (k, n, 3) numpy passes before)."""
+def _sample_depths(H: FloatArray, valid: NDArray[np.bool_], R0: FloatArray, p0: FloatArray,
+                   depth: float, has_ref: bool, ref_c: float, ref_s: float, omega: float,
+                   t_ref: float, t: FloatArray, rays: FloatArray, positions: FloatArray,
+                   Z: FloatArray) -> None:
+    """The depths (m, n) [m] of :meth:`TraceEstimator._depths` into Z, compiled (a dozen numpy
+    passes over (m, n) arrays and three kernels before): m markers' projective fits ``H``
+    (m, 3, 3), made in the camera (R0, p0) (world <- camera), ``valid`` (m,); their samples at
+    times ``t`` (n,) [s], seen along the world rays (m, n, 3) from ``positions`` (n, 3).
+
+    Per marker, ``w(φ) = H[2]·u`` with ``u = [cos φ, sin φ, 1]``, ``φ = ω (t - t_ref)``, and
+    ``w_ref`` that at the reference phase (``[ref_c, ref_s]``: its cosine and sine; without
+    ``has_ref`` ``H[2, 2]``, the mean over the orbit). The world orbit is
+    ``X(φ) = M u``, ``M = s R0 H + p0 e₃ᵀ``, ``s = depth / w_ref`` (:func:`world_orbits`).
+    A sample's depth is the projection ``z = (X - p_j)·r / r·r`` of its orbit point on its ray
+    where the marker is valid, z > 5 cm and the point lies within :data:`_RAY_TOL` · z of the
+    ray; else the depth profile ``depth · clip(w / w_ref, 0.25, 4)`` (``depth`` where the
+    marker is not valid or ``w_ref <= 1e-9``). With at least :data:`_BODY_MARKERS` valid
+    markers, an invalid one takes, in each frame, the median of the orbit depths taken there
+    (if any)."""
+    k, n = rays.shape[0], rays.shape[1]
+    c, s = np.empty(n), np.empty(n)
+    for j in range(n):
+        ph = omega * (t[j] - t_ref)
+        c[j], s[j] = math.cos(ph), math.sin(ph)
+    ok = np.zeros((k, n), dtype=np.bool_)
+    M = np.empty((3, 3))
     tol2 = _RAY_TOL * _RAY_TOL
-    for k in range(rays.shape[0]):
-        for j in range(rays.shape[1]):
+    n_valid = 0
+    for m in range(k):
+        h = H[m]
+        w_ref = h[2, 0] * ref_c + h[2, 1] * ref_s + h[2, 2] if has_ref else h[2, 2]
+        profile = valid[m] and w_ref > 1e-9
+        scale = depth / (w_ref if w_ref > 1e-9 else 1.0)
+        for i in range(3):
+            for a in range(3):
+                M[i, a] = scale * (R0[i, 0] * h[0, a] + R0[i, 1] * h[1, a] + R0[i, 2] * h[2, a])
+            M[i, 2] += p0[i]
+        n_valid += valid[m]
+        for j in range(n):
+            base = depth
+            if profile:
+                ratio = (h[2, 0] * c[j] + h[2, 1] * s[j] + h[2, 2]) / w_ref
+                if ratio < 0.25:  # (a bad fit must not send samples to absurd depths)
+                    ratio = 0.25
+                elif ratio > 4.0:
+                    ratio = 4.0
+                base = depth * ratio
             dr = rr = dd = 0.0
             for a in range(3):
-                d = M[k, a, 0] * U[0, j] + M[k, a, 1] * U[1, j] + M[k, a, 2] * U[2, j] \
-                    - positions[j, a]
-                r = rays[k, j, a]
+                d = M[a, 0] * c[j] + M[a, 1] * s[j] + M[a, 2] - positions[j, a]
+                r = rays[m, j, a]
                 dr += d * r
                 rr += r * r
                 dd += d * d
             z = dr / rr  # (|r| >= 1: its third coordinate is 1; NaN for an unseen sample)
-            ok[k, j] = valid[k] and z > 0.05 and dd - dr * z <= tol2 * z * z
-            Z[k, j] = z if ok[k, j] else base[k, j]
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _frame_medians(Z: FloatArray, ok: NDArray[np.bool_], out: FloatArray) -> None:
-    """The median over markers of each frame's ``ok`` depths (Z, ok (k, n)) into ``out`` (n,),
-    NaN where none; bit for bit ``np.nanmedian(np.where(ok, Z, nan), axis=0)``, compiled (that
-    took 0.7 ms of a 64-marker refit, a sort per frame 0.26 ms)."""
-    buf = np.empty(Z.shape[0])
-    for j in range(Z.shape[1]):
-        m = 0
-        for k in range(Z.shape[0]):
-            if ok[k, j]:
-                buf[m] = Z[k, j]
-                m += 1
-        out[j] = _median_inplace(buf, m) if m else np.nan
+            ok[m, j] = valid[m] and z > 0.05 and dd - dr * z <= tol2 * z * z
+            Z[m, j] = z if ok[m, j] else base
+    if n_valid < _BODY_MARKERS or n_valid == k:
+        return
+    buf = np.empty(k)
+    for j in range(n):
+        got = 0
+        for m in range(k):
+            if ok[m, j]:
+                buf[got] = Z[m, j]
+                got += 1
+        if got:
+            median = _median_inplace(buf, got)
+            for m in range(k):
+                if not valid[m]:
+                    Z[m, j] = median
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _median_inplace(buf: FloatArray, m: int) -> float:
     """The median of the finite ``buf[:m]`` (m >= 1), reordering them: ``np.median`` bit for
     bit, by quickselect (Hoare's partition, median-of-three pivot) instead of a sort: ten times
-    faster on 64 depths. The middle one put in place, the smaller before it; for an even m the
-    lower middle is the largest of those."""
+    faster on 64 depths (``np.nanmedian`` over a 64-marker window's frames took 0.7 ms). The
+    middle one put in place, the smaller before it; for an even m the lower middle is the
+    largest of those."""
     h, lo, hi = m // 2, 0, m - 1
     while lo < hi:
         a, b, c = buf[lo], buf[(lo + hi) // 2], buf[hi]
@@ -522,7 +556,8 @@ class _Carried(NamedTuple):
 @dataclass(slots=True)
 class _RaySums:
     """The carried fit's window and the frames since, as :func:`ray_sums`, over ``frames``
-    (added to in place as frames come)."""
+    (added to in place as frames come, by :func:`accumulate_ray_sums`: then only A's lower
+    triangle, all that the fold's solve reads, is up to date)."""
 
     A: FloatArray
     c: FloatArray
@@ -626,7 +661,11 @@ class TraceEstimator:
             ``1 / depth_step``, 1 and ``depth_step`` times the current one, and the scale whose
             compensated samples the trajectories explain best is kept (a pattern search: the step
             shrinks towards 1.02 while the current scale wins, grows back to ``depth_step`` when a
-            neighbour wins by more than 1 %). Samples taken from a camera that moved are
+            neighbour wins by more than 1 %). One body has one depth scale: the three fits are
+            of the ``omega_markers`` markers seen most, and only the scale kept is fitted with
+            every marker (with 64 markers the three fits of all of them took 1.8 ms of the
+            search's 1.9, ``armservo bench``'s UR5 approach replayed). Samples taken from a
+            camera that moved are
             compensated wrongly by a wrong depth, so the fit's residual tells the depth where the
             camera moved; where it did not, the three fits are alike and the scale stays. Nor is
             it searched while the camera stays within ``settled_radius`` over the window (at the
@@ -833,53 +872,30 @@ class TraceEstimator:
         Where the orbit does not explain the sample (a bad or aliased fit, a wrong phase), its
         point lies off the ray and the projection is no depth at all; there, beyond
         :data:`_RAY_TOL` · Z from the ray or nearer than 5 cm, the sample keeps the fit's depth
-        profile in its own camera (:meth:`_depths_profile`). A marker the last fit does not
-        trust takes, in each frame, the median orbit depth of the trusted markers, if there are
-        :data:`_BODY_MARKERS` of them (with ``markers``: among those rows).
+        profile in its own camera: the homogeneous depth ``w(φ) = H[2]·[cos φ, sin φ, 1]`` of a
+        projective trajectory is proportional to the marker's depth, so, scaled to Ẑ at the
+        reference phase, it gets the depth profile of an oblique orbit right (markers nearer and
+        farther than Ẑ), which a single Ẑ gets wrong by the orbit's whole depth range; clipped
+        to 0.25-4 Ẑ. A marker the last fit does not trust takes, in each frame, the median orbit
+        depth of the trusted markers, if there are :data:`_BODY_MARKERS` of them (with
+        ``markers``: among those rows). All in one compiled call (:func:`_sample_depths`).
         """
         if not self.depth_from_fit or self._fit_prev is None:
             return depth
         fit, fit_pose, valid = self._fit_prev
         if fit.model != "projective":
             return depth
-        M = world_orbits(fit, fit_pose, depth, self._ref_phase)  # (k, 3, 3)
         params = fit.params
         if markers is not None:
-            M, params, valid = M[markers], params[markers], valid[markers]
-        ph = fit.phase_at(t)
-        U = np.stack([np.cos(ph), np.sin(ph), np.ones_like(ph)])  # (3, n)
-        base = self._depths_profile(params, valid, U, depth)
+            params, valid = params[markers], valid[markers]
+        ref = self._ref_phase
         ray, p = self.buffer.rays(t.size, markers)  # the window: the newest t.size frames
-        Z, ok = np.empty(base.shape), np.empty(base.shape, dtype=bool)
-        _orbit_depths(M, U, ray, p, valid, base, Z, ok)  # (unseen samples: NaN rays, not ok)
-        lost = ~valid
-        if lost.any() and int(np.count_nonzero(valid)) >= _BODY_MARKERS:
-            # A marker without a trusted orbit (new in view, or its fit an outlier) would take
-            # Ẑ, the depth in the fit's camera: wrong by the camera's motion since its sample
-            # (150 px off after a 25 cm approach). The orbit depths of the markers trusted in
-            # the same frame say where the body was seen from there; take their median.
-            frame = np.empty(t.size)
-            _frame_medians(Z, ok, frame)
-            Z[lost] = np.where(np.isnan(frame), Z[lost], frame)
+        Z = np.empty(ray.shape[:2])
+        _sample_depths(params, valid, np.asarray(fit_pose.rotation),
+                       np.asarray(fit_pose.translation), float(depth), ref is not None,
+                       0.0 if ref is None else math.cos(ref), 0.0 if ref is None else math.sin(ref),
+                       fit.omega, fit.t_ref, t, ray, p, Z)
         return Z
-
-    def _depths_profile(self, params: FloatArray, valid: NDArray[np.bool_], U: FloatArray,
-                        depth: float) -> FloatArray:
-        """The depth profile (k, n) [m] of projective fits ``params`` (k, 3, 3) at the phases
-        ``U = [cos φ, sin φ, 1]`` (3, n): depths in the camera the fit was made in.
-
-        The homogeneous depth ``w(φ) = H[2]·[cos φ, sin φ, 1]`` of a projective trajectory is
-        proportional to the marker's depth: its relative variation along the orbit is known,
-        only the scale is not. Scaled so that the depth is Ẑ at the reference phase, it gets
-        the depth profile of an oblique orbit right (markers nearer and farther than Ẑ), which
-        a single Ẑ gets wrong by the orbit's whole depth range; clipped to 0.25-4 Ẑ.
-        """
-        w = params[:, 2, :] @ U  # (k, n)
-        w_ref = reference_depths(params, self._ref_phase)
-        ok = valid & (w_ref > 1e-9)
-        ratio = np.where(ok[:, None], w / np.where(ok, w_ref, 1.0)[:, None], 1.0)
-        # A bad fit must not send samples to absurd depths.
-        return depth * np.clip(ratio, 0.25, 4.0)
 
     def _window(self, camera_pose: pin.SE3, depth: float, last: int | None,
                 markers: NDArray[np.intp] | None = None) -> tuple[FloatArray, FloatArray]:
@@ -1139,28 +1155,36 @@ class TraceEstimator:
         """One step of the depth search (see ``depth_search``) on the newest ``frames``: the
         times, the fit and the depth [m] of the scale kept."""
         step = self._depth_step
+        # One body has one depth scale: judge it on the markers the ω search uses (all of them
+        # when there are no more), and fit every marker only at the scale kept.
+        subset = self._omega_subset(frames)
         tried = []
         for factor in (1.0, 1.0 / step, step):
-            t, xy = self._window(camera_pose, depth * factor, frames)
+            t, xy = self._window(camera_pose, depth * factor, frames, subset)
             fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
                                    min_coverage=self.min_coverage, still_tol=self.still_tol)
             tried.append((factor, fit))
         # the markers every fit trusts, each weighing the same in the comparison
         use = np.logical_and.reduce([f.valid & ~_outliers(f.residual, f.valid) for _, f in tried])
-        if int(np.count_nonzero(use)) < self.min_markers:
-            return t, tried[0][1], depth
-        res = [float(np.mean(f.residual[use] ** 2)) for _, f in tried]
-        best = int(np.argmin(res))
-        if best == 0 or res[best] > (1.0 - _DEPTH_GAIN) * res[0]:
-            self._depth_step = max(_DEPTH_MIN_STEP, math.sqrt(step))
-            best = 0
-        else:
-            self._depth_step = min(self.depth_step, step * step)
+        best = 0
+        if int(np.count_nonzero(use)) >= self.min_markers:
+            res = [float(np.mean(f.residual[use] ** 2)) for _, f in tried]
+            best = int(np.argmin(res))
+            if best == 0 or res[best] > (1.0 - _DEPTH_GAIN) * res[0]:
+                self._depth_step = max(_DEPTH_MIN_STEP, math.sqrt(step))
+                best = 0
+            else:
+                self._depth_step = min(self.depth_step, step * step)
+            scale = min(max(self.depth_scale * tried[best][0], _DEPTH_RANGE[0]), _DEPTH_RANGE[1])
+            if scale != self.depth_scale * tried[best][0]:
+                best = 0  # clipped: that fit's depth is not the scale's
+            else:
+                self.depth_scale = scale
         factor, fit = tried[best]
-        scale = min(max(self.depth_scale * factor, _DEPTH_RANGE[0]), _DEPTH_RANGE[1])
-        if scale != self.depth_scale * factor:  # clipped: that fit's depth is not the scale's
-            return t, tried[0][1], depth
-        self.depth_scale = scale
+        if subset is not None:
+            t, xy = self._window(camera_pose, depth * factor, frames)
+            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
         return t, fit, depth * factor
 
     def _miss(self, est: TraceEstimate) -> tuple[int, float]:

@@ -63,6 +63,31 @@ def test_the_sums_add_up_over_frames() -> None:
         np.testing.assert_allclose(w, a + b, rtol=1e-12, atol=1e-12)
 
 
+def test_the_sums_are_the_documented_kronecker_products_and_add_bit_for_bit() -> None:
+    """``A = Σ u uᵀ ⊗ P``, ``c[a] = Σ u_a P p`` against numpy's kron, symmetric to the bit; a
+    window summed in two calls (as the fold adds each new frame) is the same bits as in one."""
+    rng = np.random.default_rng(7)
+    M = _orbits(rng, 4)
+    phases = np.linspace(0.0, 4.0, 30)
+    positions = rng.normal(scale=0.05, size=(30, 3))
+    rays = _rays(M, phases, positions, rng)
+    rays[2, 4] = np.nan
+    A, c = ray_sums(rays, positions, phases)
+    for m in range(4):
+        want_A, want_c = np.zeros((9, 9)), np.zeros((3, 3))
+        for j in np.flatnonzero(np.isfinite(rays[m, :, 2])):
+            r, u = rays[m, j], np.array([np.cos(phases[j]), np.sin(phases[j]), 1.0])
+            P = np.eye(3) - np.outer(r, r) / (r @ r)
+            want_A += np.kron(np.outer(u, u), P)
+            want_c += np.outer(u, P @ positions[j])
+        np.testing.assert_allclose(A[m], want_A, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(c[m], want_c, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(A, A.transpose(0, 2, 1))
+    A2, c2 = ray_sums(rays[:, :19], positions[:19], phases[:19])
+    add_ray_sums(A2, c2, rays[:, 19:], positions[19:], phases[19:])
+    assert np.array_equal(A2, A) and np.array_equal(c2, c)
+
+
 def test_from_a_still_camera_the_prior_sets_the_depth_and_the_rays_the_image() -> None:
     """From one camera position an orbit scaled about the camera has the same image: the rays
     leave that direction free. With a prior 30 % too far, the fold keeps the prior's depth and

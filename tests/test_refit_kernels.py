@@ -36,13 +36,23 @@ def _samples(rng: np.random.Generator, k: int, n: int, seen: float = 0.8
     return arr, mask, c, s
 
 
+def _hartley(xy: FloatArray, mask: NDArray[np.bool_], mean: FloatArray
+             ) -> tuple[FloatArray, FloatArray]:
+    """Hartley-normalised samples ``x̂ = σ (x - mean)`` (mean distance √2; missing rows 0) and
+    the scales σ (k,), 1 where the samples all coincide: the numpy reference."""
+    d = np.where(mask[..., None], xy - mean[:, None, :], 0.0)
+    mean_dist = np.sum(np.hypot(d[..., 0], d[..., 1]), axis=1) / np.maximum(mask.sum(axis=1), 1)
+    sigma = np.where(mean_dist > 1e-300, math.sqrt(2.0) / np.maximum(mean_dist, 1e-300), 1.0)
+    return d * sigma[:, None, None], sigma
+
+
 def _moments_numpy(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray
                    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
     """Mean, count, spread, Hartley scale and moments (k, 4, 6), the numpy way."""
     mean, cnt = fits._masked_mean(arr, mask)
     d = np.where(mask[..., None], arr - mean[:, None, :], 0.0)
     spread = fits._spread_centred(d, cnt)
-    xh, sigma = fits._hartley(arr, mask, mean)
+    xh, sigma = _hartley(arr, mask, mean)
     w = mask.astype(float)
     F = np.stack([w, xh[..., 0], xh[..., 1], xh[..., 0] ** 2 + xh[..., 1] ** 2], axis=1)
     mono = np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=1)  # (n, 6)
@@ -127,19 +137,40 @@ def test_recurrence_basis_is_numpys_cumprod(g: int, n: int, w0: float, dw: float
     z[0], z[1:] = z0, dz
     z = np.cumprod(z, axis=0)
     c, s = np.real(z), np.imag(z)
-    want = np.stack([np.ones_like(c), c, s, c * c, c * s, s * s], axis=1)
-    got = np.empty((g, 6, n))
+    want = np.stack([c, s, c * c - s * s, 2.0 * c * s], axis=1)
+    got = np.empty((g, 4, n))
     fits._recurrence_basis(z0, dz, got)
-    np.testing.assert_allclose(got, want, rtol=0.0, atol=4e-16 * g)
+    np.testing.assert_allclose(got, want, rtol=0.0, atol=8e-16 * g)
 
 
-def test_grid_monomials_are_the_phase_monomials() -> None:
+@pytest.mark.parametrize("g", [3, 33])  # (3: by np.cos and np.sin; 33: by the recurrence)
+def test_grid_monomials_are_the_phase_and_double_phase(g: int) -> None:
     t = np.linspace(-3.0, 0.0, 97)
-    om = np.linspace(0.5, 2.5, 33)
+    om = np.linspace(0.5, 2.5, g)
     ph = om[:, None] * t
-    want = np.stack([np.ones_like(ph), np.cos(ph), np.sin(ph), np.cos(ph) ** 2,
-                     np.cos(ph) * np.sin(ph), np.sin(ph) ** 2], axis=1)
+    want = np.stack([np.cos(ph), np.sin(ph), np.cos(2 * ph), np.sin(2 * ph)], axis=1)
     np.testing.assert_allclose(fits._grid_monomials(om, t), want, atol=1e-13)
+
+
+def test_objective_moments_are_those_of_the_six_monomials() -> None:
+    """The moments over ``[1, c, s, c², cs, s²]`` that the ω objective builds from the constant
+    and ``[c, s, cos 2φ, sin 2φ]``, against the direct sums; and the weights of
+    :func:`~armservo.fits._hartley_weights` against the numpy normalisation."""
+    rng = np.random.default_rng(8)
+    arr, mask, _, _ = _samples(rng, 5, 80)
+    t = np.sort(rng.uniform(0.0, 6.0, 80))
+    f = fits._Objective(t, arr, mask, "projective")
+    mean, _ = fits._masked_mean(arr, mask)
+    xh, _ = _hartley(arr, mask, mean)
+    F = np.stack([mask.astype(float), xh[..., 0], xh[..., 1], np.sum(xh**2, axis=-1)], -1)
+    np.testing.assert_allclose(f.F.reshape(80, 5, 4), F.transpose(1, 0, 2), atol=1e-13)
+    om = np.linspace(0.3, 1.9, 11)
+    ph = om[:, None] * f.tc  # (g, n)
+    mono = np.stack([np.ones_like(ph), np.cos(ph), np.sin(ph), np.cos(ph) ** 2,
+                     np.cos(ph) * np.sin(ph), np.sin(ph) ** 2], axis=-1)  # (g, n, 6)
+    want = np.einsum("knf,gnm->gkfm", F, mono)
+    np.testing.assert_allclose(f._moments(fits._grid_monomials(om, f.tc)), want, rtol=1e-11,
+                               atol=1e-11)
 
 
 def test_projective_residual_is_the_rms_miss() -> None:
@@ -184,45 +215,89 @@ def test_compensate_is_the_numpy_formula() -> None:
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
 
 
-def test_orbit_depths_are_the_numpy_formula() -> None:
-    """The projection of each orbit point on its capture ray where it lies within the ray
-    tolerance, else the fallback depth; unseen samples (NaN rays) and distrusted markers too."""
-    rng = np.random.default_rng(6)
-    k, n = 6, 40
-    M = rng.normal(size=(k, 3, 3)) * 0.05 + np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0.5]])
-    ph = rng.uniform(0, 2 * np.pi, n)
-    U = np.stack([np.cos(ph), np.sin(ph), np.ones(n)])
-    P = rng.normal(size=(n, 3)) * 0.02
-    X = np.matmul(M, U).transpose(0, 2, 1)  # (k, n, 3) orbit points
-    rays = (X - P) / (X - P)[..., 2:] + rng.normal(0.0, 0.05, (k, n, 3)) * [1, 1, 0]
-    rays[1, 3] = np.nan
-    valid = np.array([True, True, False, True, True, True])
-    base = rng.uniform(0.3, 0.6, (k, n))
-    d = X - P
+def _world_orbits(H: FloatArray, R0: FloatArray, p0: FloatArray, depth: float,
+                  ref: float | None) -> tuple[FloatArray, FloatArray]:
+    """``M = s R0 H + p0 e₃ᵀ`` (k, 3, 3) with ``s = Ẑ / w_ref``, and ``w_ref`` (k,)."""
+    u_ref = np.array([0.0, 0.0, 1.0]) if ref is None else np.array([np.cos(ref), np.sin(ref), 1.0])
+    w_ref = H[:, 2, :] @ u_ref
+    M = np.einsum("ij,kja->kia", R0, H) * (depth / np.where(w_ref > 1e-9, w_ref, 1.0))[:, None, None]
+    M[:, :, 2] += p0
+    return M, w_ref
+
+
+def _sample_depths_numpy(H: FloatArray, valid: NDArray[np.bool_], M: FloatArray,
+                         w_ref: FloatArray, depth: float, U: FloatArray, rays: FloatArray,
+                         P: FloatArray) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """The depths of ``TraceEstimator._depths``, the numpy way, the profile depths and where
+    the orbit depths were taken: the
+    orbit point's projection on each ray where it lies near the ray, else the depth profile,
+    and the frame's median for the markers not trusted (with enough trusted ones)."""
+    ok_p = valid & (w_ref > 1e-9)
+    ratio = np.where(ok_p[:, None], (H[:, 2, :] @ U) / np.where(ok_p, w_ref, 1.0)[:, None], 1.0)
+    base = depth * np.clip(ratio, 0.25, 4.0)
+    d = np.matmul(M, U).transpose(0, 2, 1) - P  # (k, n, 3): orbit point - camera
     dr = np.einsum("kni,kni->kn", d, rays)
-    Zw = dr / np.einsum("kni,kni->kn", rays, rays)
-    off2 = np.einsum("kni,kni->kn", d, d) - dr * Zw
-    ok_w = valid[:, None] & (Zw > 0.05) & (off2 <= (traces._RAY_TOL * Zw) ** 2)
-    Z, ok = np.empty((k, n)), np.empty((k, n), dtype=bool)
-    traces._orbit_depths(M, U, rays, P, valid, base, Z, ok)
-    assert 0 < ok_w.sum() < ok_w.size - n  # both branches taken
-    assert np.array_equal(ok, ok_w)
-    np.testing.assert_allclose(Z, np.where(ok_w, Zw, base), rtol=1e-13)
-    assert not ok[1, 3] and not ok[2].any()
+    with np.errstate(invalid="ignore"):
+        Zw = dr / np.einsum("kni,kni->kn", rays, rays)
+        off2 = np.einsum("kni,kni->kn", d, d) - dr * Zw
+        ok = valid[:, None] & (Zw > 0.05) & (off2 <= (traces._RAY_TOL * Zw) ** 2)
+    Z = np.where(ok, Zw, base)
+    if (~valid).any() and valid.sum() >= traces._BODY_MARKERS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # frames with nothing ok
+            frame = np.nanmedian(np.where(ok, Z, np.nan), axis=0)
+        Z[~valid] = np.where(np.isnan(frame), Z[~valid], frame)
+    return Z, base, ok
 
 
-@settings(max_examples=200, deadline=None)
-@given(hnp.arrays(np.float64, st.tuples(st.integers(1, 70), st.integers(0, 6)),
-                  elements=st.floats(0.05, 5.0).map(lambda x: round(x, 2))),
-       st.integers(0, 2**32 - 1))
-def test_frame_medians_are_nanmedian_bit_for_bit(Z: FloatArray, seed: int) -> None:
-    ok = np.random.default_rng(seed).random(Z.shape) < 0.6
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # frames with nothing ok
-        want = np.nanmedian(np.where(ok, Z, np.nan), axis=0)
-    got = np.empty(Z.shape[1])
-    traces._frame_medians(Z, ok, got)
-    assert np.array_equal(got, want, equal_nan=True)
+@pytest.mark.parametrize("k", [6, 12])  # (12: the untrusted markers take the frame's median)
+@pytest.mark.parametrize("ref", [None, 0.7])
+def test_sample_depths_are_the_numpy_formula(k: int, ref: float | None) -> None:
+    """Orbit depths where the orbit point lies near the capture ray; the fit's depth profile
+    for unseen samples, points off their rays and distrusted markers; for those the median of
+    the frame's orbit depths instead once enough markers are trusted."""
+    rng = np.random.default_rng(6 + k)
+    n, depth, omega, t_ref = 40, 0.45, 1.3, 2.0
+    R0 = sla.expm(np.cross(np.eye(3), rng.normal(size=3) * 0.2))  # the fit's camera, turned
+    p0 = rng.normal(size=3) * 0.1
+    H = rng.normal(size=(k, 3, 3)) * [[0.1], [0.1], [0.02]] + np.diag([0.0, 0.0, 1.0])
+    H[3, 2] *= -1.0  # no positive depth at the reference: the profile falls back to Ẑ
+    valid = np.ones(k, dtype=bool)
+    valid[[2, 5]] = False
+    t = np.linspace(0.0, 3.0, n)
+    ph = omega * (t - t_ref)
+    U = np.stack([np.cos(ph), np.sin(ph), np.ones(n)])
+    M, w_ref = _world_orbits(H, R0, p0, depth, ref)
+    X = np.matmul(M, U).transpose(0, 2, 1)  # the orbit points (k, n, 3)
+    P = rng.normal(size=(n, 3)) * 0.02
+    rays = (X - P) / (X - P)[..., 2:] + rng.normal(0.0, 0.01, (k, n, 3)) * [1, 1, 0]
+    rays[1, 3] = np.nan
+    rays[0, 7:12] += [0.5, 0.0, 0.0]  # far off the orbit point
+    want, base, ok = _sample_depths_numpy(H, valid, M, w_ref, depth, U, rays, P)
+    got = np.empty((k, n))
+    traces._sample_depths(H, valid, R0, p0, depth, ref is not None,
+                          0.0 if ref is None else math.cos(ref),
+                          0.0 if ref is None else math.sin(ref), omega, t_ref, t, rays, P, got)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+    near = np.einsum("kni,kni->kn", X - P, rays) / np.einsum("kni,kni->kn", rays, rays)
+    np.testing.assert_allclose(got[4], near[4], rtol=1e-12)  # a trusted marker: its orbit's
+    np.testing.assert_allclose(got[0, 7:12], base[0, 7:12], rtol=1e-12)
+    assert got[1, 3] == base[1, 3] and got[3, 0] == depth  # unseen; no reference depth
+    if k >= traces._BODY_MARKERS:
+        medians = [np.median(near[ok[:, j], j]) for j in range(n)]
+        np.testing.assert_allclose(got[[2, 5]], [medians, medians], rtol=1e-12)
+    else:
+        np.testing.assert_allclose(got[[2, 5]], base[[2, 5]], rtol=1e-12)
+    assert 0 < ok.sum() < ok.size - n and np.isfinite(got).all()
+
+
+@settings(max_examples=300, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(1, 70),
+                  elements=st.floats(0.05, 5.0).map(lambda x: round(x, 2))))
+def test_median_inplace_is_numpys_bit_for_bit(depths: FloatArray) -> None:
+    """Quickselect's median of the first m entries (ties, even and odd m), as np.median."""
+    buf = np.concatenate([depths, [np.nan]])  # (an entry past m: never read)
+    assert traces._median_inplace(buf, depths.size) == np.median(depths)
 
 
 def _fit_projective_lapack(mom: FloatArray, sigma: float, mean: FloatArray) -> FloatArray:

@@ -417,14 +417,16 @@ def _fast_sideways(depth: float = 0.5, **options: object
         assert e.fit is not None and r.fit is not None
         if est._sums is not None:
             # the sums, kept up to date frame by frame (and made at a refit while folding), are
-            # those of the whole window at the carried fit's rate and phase origin
+            # those of the whole window at the carried fit's rate and phase origin (A's lower
+            # triangle: all that is kept up to date, and all that the fold's solve reads)
             assert est._carried is not None and est._carried.estimate.fit is not None
             n, f = est._sums.frames, est._carried.estimate.fit
             assert n == e.n_frames
             rays, positions = est.buffer.rays(n)
-            want = orbits_mod.ray_sums(rays, positions, f.omega * (est.buffer.times(n) - f.t_ref))
-            for got, w in zip((est._sums.A, est._sums.c), want, strict=True):
-                np.testing.assert_allclose(got, w, rtol=1e-9, atol=1e-9)
+            want_A, want_c = orbits_mod.ray_sums(rays, positions,
+                                                 f.omega * (est.buffer.times(n) - f.t_ref))
+            np.testing.assert_allclose(np.tril(est._sums.A), np.tril(want_A), rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(est._sums.c, want_c, rtol=1e-9, atol=1e-9)
         times = ti + np.linspace(0.0, 2 * math.pi / rate, 12)
         true = np.stack([project(p, cam) for p in circle_points(times, rate)], axis=1)
         miss = [600 * float(np.max(np.abs(f.predict(f.phase_at(times)) - true)))
