@@ -299,9 +299,10 @@ def _timed(log: dict[str, float], qp_results: list[QPResult] | None = None) -> I
     ``QPSolver.solve`` its result to ``qp_results``)."""
     targets: list[tuple[Any, str, str]] = [
         (Arm, "_camera_kinematics", "kinematics"),
-        (traces_mod.TraceBuffer, "compensated", "compensation"),
+        (traces_mod.TraceBuffer, "_compensated", "compensation"),  # (compensated's too)
         (traces_mod, "estimate_omega", "omega_search"),
         (traces_mod, "fit_trajectories", "trajectory_fit"),
+        (traces_mod, "fit_window", "trajectory_fit"),
         (traces_mod, "_carry_frame", "carried_frame"),
         (traces_mod, "ray_sums", "fold"),
         (traces_mod, "accumulate_ray_sums", "fold"),

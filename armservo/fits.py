@@ -51,6 +51,7 @@ __all__ = [
     "fit_conic",
     "fit_conics",
     "fit_trajectories",
+    "fit_window",
     "point_at",
     "static_fit",
     "still_markers",
@@ -1010,6 +1011,18 @@ def fit_trajectories(
     tr = _default_t_ref(tt, mask) if t_ref is None else float(t_ref)
     if not math.isfinite(tr):
         raise ValueError("t_ref must be finite")
+    return fit_window(tt, arr, mask, omega, model, tr, min_coverage, still_tol)
+
+
+def fit_window(tt: FloatArray, arr: FloatArray, mask: NDArray[np.bool_], omega: float,
+               model: Model, tr: float, min_coverage: float, still_tol: float) -> TrajectoryFit:
+    """:func:`fit_trajectories` of a window already checked: finite times ``tt`` (n,),
+    samples ``arr`` (k, n, 2) whose valid rows ``mask`` (k, n) are finite and within ±1e6
+    (the others are not read), finite ``omega`` and ``tr`` (t_ref). For the traces' own
+    windows (:meth:`~armservo.traces.TraceEstimator._fit_window`), which the compensation
+    masks as it makes them."""
+    if model == "harmonic":
+        arr = np.where(mask[..., None], arr, 0.0)  # (its sums run over every row)
     k = arr.shape[0]
     phase = omega * (tt - tr)
     c, s = np.cos(phase), np.sin(phase)

@@ -25,11 +25,13 @@ from numpy.typing import NDArray
 from armservo._frozen import frozen
 from armservo._validate import check_shape
 from armservo.fits import (
+    _MAX_COORD,
     FitStatus,
     OmegaEstimate,
     TrajectoryFit,
     estimate_omega,
     fit_trajectories,
+    fit_window,
     point_at,
     static_fit,
     still_markers,
@@ -193,25 +195,32 @@ class TraceBuffer:
         camera become NaN. ``markers``: only those rows (m,), in that order (``depth`` then
         (m, n) when per sample).
         """
+        return self._compensated(camera_pose, depth, last, markers)[0]
+
+    def _compensated(self, camera_pose: pin.SE3, depth: float | FloatArray, last: int | None,
+                     markers: NDArray[np.intp] | None) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """:meth:`compensated` and the mask of the samples a fit takes (see :func:`_compensate`)."""
         s = self._slice(last)
         ray = self._ray[:, s] if markers is None else self._ray[markers, s]
         Z = np.asarray(depth, dtype=float)
         if Z.ndim:
             check_shape(Z, ray.shape[:2], "depth")
-        out = np.empty((*ray.shape[:2], 2))
+        out, mask = np.empty((*ray.shape[:2], 2)), np.empty(ray.shape[:2], dtype=bool)
         _compensate(ray, np.broadcast_to(Z, ray.shape[:2]), self._p[s],
-                    np.asarray(camera_pose.translation), np.asarray(camera_pose.rotation), out)
-        return out
+                    np.asarray(camera_pose.translation), np.asarray(camera_pose.rotation), out,
+                    mask)
+        return out, mask
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _compensate(rays: FloatArray, Z: FloatArray, positions: FloatArray, p: FloatArray,
-                R: FloatArray, out: FloatArray) -> None:
+                R: FloatArray, out: FloatArray, mask: NDArray[np.bool_]) -> None:
     """Samples (k, n) seen along world rays ``r`` (k, n, 3) from positions ``p_j`` (n, 3) [m],
     at depths Z (k, n) [m], projected into the camera (R, p) (world <- camera) into ``out``
     (k, n, 2): ``X = Rᵀ(Z r + p_j - p)``, ``out = X[:2] / X[2]``, NaN behind the camera
-    (``X[2] <= 1e-6``) and for unseen samples (NaN rays); compiled (six (k, n, 3) numpy passes
-    and a GEMM before)."""
+    (``X[2] <= 1e-6``) and for unseen samples (NaN rays); ``mask`` (k, n): the samples a fit
+    takes (:func:`~armservo.fits.fit_window`: in front and within ±1e6). Compiled (six
+    (k, n, 3) numpy passes and a GEMM before)."""
     for j in range(rays.shape[1]):
         d0, d1, d2 = positions[j, 0] - p[0], positions[j, 1] - p[1], positions[j, 2] - p[2]
         for k in range(rays.shape[0]):
@@ -221,10 +230,13 @@ def _compensate(rays: FloatArray, Z: FloatArray, positions: FloatArray, p: Float
             w2 = rays[k, j, 2] * z + d2
             depth = w0 * R[0, 2] + w1 * R[1, 2] + w2 * R[2, 2]
             if depth > 1e-6:
-                out[k, j, 0] = (w0 * R[0, 0] + w1 * R[1, 0] + w2 * R[2, 0]) / depth
-                out[k, j, 1] = (w0 * R[0, 1] + w1 * R[1, 1] + w2 * R[2, 1]) / depth
+                x = (w0 * R[0, 0] + w1 * R[1, 0] + w2 * R[2, 0]) / depth
+                y = (w0 * R[0, 1] + w1 * R[1, 1] + w2 * R[2, 1]) / depth
+                out[k, j, 0], out[k, j, 1] = x, y
+                mask[k, j] = abs(x) <= _MAX_COORD and abs(y) <= _MAX_COORD
             else:  # behind the camera, or an unseen sample (NaN)
                 out[k, j, 0] = out[k, j, 1] = np.nan
+                mask[k, j] = False
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -908,6 +920,22 @@ class TraceEstimator:
         Z = self._depths(t, depth, markers)
         return t, self.buffer.compensated(camera_pose, Z, last, markers)
 
+    def _fit_window(self, camera_pose: pin.SE3, depth: float, last: int, omega: float,
+                    markers: NDArray[np.intp] | None = None) -> tuple[FloatArray, TrajectoryFit]:
+        """The times (n,) of the newest ``last`` frames and the trajectories fitted to them at
+        rate ``omega`` [rad/s], phase 0 at the newest (as :meth:`_window` then
+        :func:`fit_trajectories`, without checking the window the compensation made)."""
+        t = self.buffer.times(last)
+        if not self.compensate:
+            xy = self.buffer.raw(last)
+            xy = xy if markers is None else xy[markers]
+            return t, fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                                       min_coverage=self.min_coverage, still_tol=self.still_tol)
+        xy, mask = self.buffer._compensated(camera_pose, self._depths(t, depth, markers), last,
+                                            markers)
+        return t, fit_window(t, xy, mask, omega, self.model, float(t[-1]), self.min_coverage,
+                             self.still_tol)
+
     def _frames_for(self, omega: float, revolutions: float) -> int:
         """Frames covering ``revolutions`` at rate ``omega`` [rad/s], at least ``min_window_s``."""
         rev = revolutions * 2 * math.pi / omega * self.fps
@@ -1119,12 +1147,13 @@ class TraceEstimator:
             span = float(t[-1] - t[0])
         else:
             if need < len(t) or len(t) < min(settled, len(self.buffer)):
-                t, xy = self._window(camera_pose, depth, frames)
+                t, fit = self._fit_window(camera_pose, depth, frames, omega)
                 span = float(t[-1] - t[0])
             elif xy is None:
-                t, xy = self._window(camera_pose, depth, last)
-            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
-                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
+                t, fit = self._fit_window(camera_pose, depth, len(t), omega)
+            else:  # (the ω search's window: every marker)
+                fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
+                                       min_coverage=self.min_coverage, still_tol=self.still_tol)
         valid = fit.valid & ~_outliers(fit.residual, fit.valid)
         if int(valid.sum()) < self.min_markers:
             covered = float(np.max(fit.coverage)) if fit.coverage.size else 0.0
@@ -1160,9 +1189,7 @@ class TraceEstimator:
         subset = self._omega_subset(frames)
         tried = []
         for factor in (1.0, 1.0 / step, step):
-            t, xy = self._window(camera_pose, depth * factor, frames, subset)
-            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
-                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
+            t, fit = self._fit_window(camera_pose, depth * factor, frames, omega, subset)
             tried.append((factor, fit))
         # the markers every fit trusts, each weighing the same in the comparison
         use = np.logical_and.reduce([f.valid & ~_outliers(f.residual, f.valid) for _, f in tried])
@@ -1182,9 +1209,7 @@ class TraceEstimator:
                 self.depth_scale = scale
         factor, fit = tried[best]
         if subset is not None:
-            t, xy = self._window(camera_pose, depth * factor, frames)
-            fit = fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
-                                   min_coverage=self.min_coverage, still_tol=self.still_tol)
+            t, fit = self._fit_window(camera_pose, depth * factor, frames, omega)
         return t, fit, depth * factor
 
     def _miss(self, est: TraceEstimate) -> tuple[int, float]:

@@ -208,11 +208,13 @@ def test_compensate_is_the_numpy_formula() -> None:
     with np.errstate(divide="ignore", invalid="ignore"):
         want = X[..., :2] / X[..., 2:]
     want[X[..., 2] <= 1e-6] = np.nan
-    got = np.empty((k, n, 2))
-    traces._compensate(rays, Z, P, p, R, got)
+    got, mask = np.empty((k, n, 2)), np.empty((k, n), dtype=bool)
+    traces._compensate(rays, Z, P, p, R, got, mask)
     assert np.array_equal(np.isnan(got), np.isnan(want))
     assert np.isnan(got[2, 4]).all() and 1 < np.isnan(got[..., 0]).sum() < k * n - 1
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+    # the samples a fit takes: those fit_trajectories' own check of the window keeps
+    assert np.array_equal(mask, fits._check_window(np.zeros(n), got)[2])
 
 
 def _world_orbits(H: FloatArray, R0: FloatArray, p0: FloatArray, depth: float,
@@ -403,3 +405,21 @@ def test_coverage_is_the_numpy_formula_bit_for_bit(k: int, n: int, shared: bool,
     mask = rng.random((k, n)) < rng.random()
     assert np.array_equal(fits._coverage(phase, mask),
                           _coverage_numpy(np.broadcast_to(phase, mask.shape), mask))
+
+
+def test_fit_window_on_the_compensations_mask_is_fit_trajectories() -> None:
+    """The traces' fits skip the window check: on a window with missing rows (NaN, and one
+    point beyond ±1e6) fit_window with the compensation's mask gives fit_trajectories' fit,
+    for both models."""
+    rng = np.random.default_rng(9)
+    arr, mask, _, _ = _samples(rng, 6, 90)
+    t = np.linspace(0.0, 3.0, 90)
+    xy = np.where(mask[..., None], arr, np.nan)
+    xy[3, 7] = [2e6, 0.1]
+    keep = mask.copy()
+    keep[3, 7] = False
+    for model in ("projective", "harmonic"):
+        want = fits.fit_trajectories(t, xy, 1.1, model, t_ref=3.0, min_coverage=1.0)
+        got = fits.fit_window(t, xy, keep, 1.1, model, 3.0, 1.0, 1e-3)
+        for name in ("params", "residual", "n_samples", "coverage", "status", "valid"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
