@@ -90,6 +90,15 @@ def _outliers(residual: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool
 _DEPTH_GAIN = 0.01
 _DEPTH_MIN_STEP = 1.02
 _DEPTH_RANGE = (0.25, 4.0)
+#: The depth search judges the scales on at most this many markers, those seen most: as many
+#: as the 16-marker runs judge it on (three fits of 64 markers were 1.8 ms of a 64-marker
+#: refit's 3 ms). Phase/continuous runs (``armservo sweep --laws phase --modes continuous``):
+#: with 64 markers (``--markers 64 --samples 96 --sample-seed 13``) 90 of 96 converged, as
+#: when all 64 judged it (4 gained, 4 lost: these runs are chaotic, 88 with all 64 and this
+#: version's other changes); judged on the ω search's 8, the 16-marker runs converged 125 of
+#: 128 instead of 128 (``--markers 16 --samples 32 --sample-seed 3`` and ``--samples 96
+#: --sample-seed 7``; the three lost were far starts).
+_DEPTH_MARKERS = 16
 
 
 class TraceBuffer:
@@ -674,10 +683,8 @@ class TraceEstimator:
             compensated samples the trajectories explain best is kept (a pattern search: the step
             shrinks towards 1.02 while the current scale wins, grows back to ``depth_step`` when a
             neighbour wins by more than 1 %). One body has one depth scale: the three fits are
-            of the ``omega_markers`` markers seen most, and only the scale kept is fitted with
-            every marker (with 64 markers the three fits of all of them took 1.8 ms of the
-            search's 1.9, ``armservo bench``'s UR5 approach replayed). Samples taken from a
-            camera that moved are
+            of the 16 markers seen most (:data:`_DEPTH_MARKERS`), and only the scale kept is
+            fitted with every marker. Samples taken from a camera that moved are
             compensated wrongly by a wrong depth, so the fit's residual tells the depth where the
             camera moved; where it did not, the three fits are alike and the scale stays. Nor is
             it searched while the camera stays within ``settled_radius`` over the window (at the
@@ -1032,13 +1039,13 @@ class TraceEstimator:
         return float(np.max(self.buffer.distances(camera_pose.translation, last))) \
             <= (self.still_radius if radius is None else radius)
 
-    def _omega_subset(self, last: int | None) -> NDArray[np.intp] | None:
-        """The ``omega_markers`` markers (sorted indices) seen in the most of the newest
-        ``last`` frames; None when there are no more markers than that (all of them)."""
-        if self.k <= self.omega_markers:
+    def _most_seen(self, last: int | None, count: int) -> NDArray[np.intp] | None:
+        """The ``count`` markers (sorted indices) seen in the most of the newest ``last``
+        frames; None when there are no more markers than that (all of them)."""
+        if self.k <= count:
             return None
         seen = self.buffer.seen_counts(last)
-        return np.sort(np.argsort(-seen, kind="stable")[:self.omega_markers])
+        return np.sort(np.argsort(-seen, kind="stable")[:count])
 
     def _no_markers(self) -> NDArray[np.bool_]:
         """(k,) False: the ``valid`` of an estimate that trusts no marker."""
@@ -1079,7 +1086,7 @@ class TraceEstimator:
         else:
             # Only the ω search's markers are compensated over its long window: with many
             # markers, compensating them all cost as much as the search.
-            subset = self._omega_subset(last)
+            subset = self._most_seen(last, self.omega_markers)
             t, xy_omega = self._window(camera_pose, depth, last, subset)
             xy = xy_omega if subset is None else None  # all markers: below, when needed
             self._since_local = 0
@@ -1184,9 +1191,9 @@ class TraceEstimator:
         """One step of the depth search (see ``depth_search``) on the newest ``frames``: the
         times, the fit and the depth [m] of the scale kept."""
         step = self._depth_step
-        # One body has one depth scale: judge it on the markers the ω search uses (all of them
-        # when there are no more), and fit every marker only at the scale kept.
-        subset = self._omega_subset(frames)
+        # One body has one depth scale: judge it on the markers seen most (all of them when
+        # there are no more), and fit every marker only at the scale kept.
+        subset = self._most_seen(frames, _DEPTH_MARKERS)
         tried = []
         for factor in (1.0, 1.0 / step, step):
             t, fit = self._fit_window(camera_pose, depth * factor, frames, omega, subset)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -772,6 +773,57 @@ def test_the_depth_search_finds_the_depth_from_a_moving_camera() -> None:
     assert TraceStatus.TOO_FEW in statuses_fixed and np.nanmedian(miss_fixed) > 5.0
     est.reset()
     assert est.depth_scale == 1.0
+
+
+def test_the_depth_search_judges_on_the_markers_seen_most_and_fits_them_all() -> None:
+    """With more than 16 markers the three scales are judged on the 16 seen most (the four
+    markers hidden in every other frame are left out), and only the scale kept is fitted with
+    every marker; the depth is found as with few markers (0.6 m, Ẑ = 0.4 m)."""
+    k, rate = 20, 1.0
+    t = np.arange(0, 12.0, 1 / FPS)
+    axis = np.array([0.0, math.sin(0.6), math.cos(0.6)])
+    u = np.cross(axis, [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    ph = rate * t[:, None] + np.linspace(0.0, 2 * np.pi, k, endpoint=False)[None, :]
+    radius = np.linspace(0.04, 0.09, k)[None, :, None]
+    pts = np.array([0.02, -0.01, 0.6]) + radius * (np.cos(ph)[..., None] * u
+                                                  + np.sin(ph)[..., None] * v)
+    rng = np.random.default_rng(4)
+    est = TraceEstimator(k, FPS)
+    searches: list[list[Any]] = []  # the markers of each fit of each search
+    inside = [False]
+    fit_window, search_depth = est._fit_window, est._search_depth
+
+    def spy_fit(*args: Any) -> Any:
+        if inside[0]:
+            searches[-1].append(args[4] if len(args) > 4 else None)
+        return fit_window(*args)
+
+    def spy_search(*args: Any) -> Any:
+        searches.append([])
+        inside[0] = True
+        try:
+            return search_depth(*args)
+        finally:
+            inside[0] = False
+
+    est._fit_window, est._search_depth = spy_fit, spy_search  # type: ignore[method-assign]
+    for i, ti in enumerate(t):
+        x = 0.04 * (min(max(ti - 6.0, 0.0), 4.0) - max(ti - 10.0, 0.0))
+        cam = pin.SE3(np.eye(3), np.array([x, 0.0, 0.0]))
+        xy = project(pts[i], cam) + rng.normal(scale=0.5 / 600, size=(k, 2))
+        if i % 2:
+            xy[:4] = np.nan
+        est.push(ti, xy, cam)
+        est.estimate(cam, 0.4)
+    assert len(searches) >= 5
+    for calls in searches:
+        assert len(calls) == 4 and calls[3] is None
+        for markers in calls[:3]:
+            assert markers is not None
+            np.testing.assert_array_equal(markers, np.arange(4, k))
+    assert 0.58 < 0.4 * est.depth_scale < 0.64, est.depth_scale
 
 
 def test_the_depth_search_leaves_the_depth_where_the_camera_did_not_move() -> None:
