@@ -1018,7 +1018,7 @@ def fit_window(tt: FloatArray, arr: FloatArray, mask: NDArray[np.bool_], omega: 
                model: Model, tr: float, min_coverage: float, still_tol: float) -> TrajectoryFit:
     """:func:`fit_trajectories` of a window already checked: finite times ``tt`` (n,),
     samples ``arr`` (k, n, 2) whose valid rows ``mask`` (k, n) are finite and within ±1e6
-    (the others are not read), finite ``omega`` and ``tr`` (t_ref). For the traces' own
+    (the others are not used), finite ``omega`` and ``tr`` (t_ref). For the traces' own
     windows (:meth:`~armservo.traces.TraceEstimator._fit_window`), which the compensation
     masks as it makes them."""
     if model == "harmonic":
@@ -1243,11 +1243,11 @@ def _fit_projective(mom: FloatArray, sigma: FloatArray, mean: FloatArray
 @numba.njit(cache=True, error_model="numpy")
 def _sample_stats(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray,
                   cnt: NDArray[np.int64], spread: FloatArray, sigma: FloatArray) -> None:
-    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)): the count and mean
-    of its samples (``cnt`` (k,), ``mean`` (k, 2), 0 if none or not finite), their spread
-    (``spread`` (k,), :func:`_spread_centred`) and their Hartley scale (``sigma`` (k,),
-    Hartley: √2 over the mean distance to the mean, 1 if that is 0); compiled, two
-    passes over each marker's samples."""
+    """Per marker of samples ``arr`` (k, n, 2) (read only where ``mask`` (k, n)): the count and
+    mean of its samples (``cnt`` (k,), ``mean`` (k, 2), 0 if none or not finite), their spread
+    (``spread`` (k,), :func:`_spread_centred`) and their Hartley scale (``sigma`` (k,): √2 over
+    their mean distance to the mean, 1 if that is 0); compiled, two passes over each marker's
+    samples."""
     for k in range(arr.shape[0]):
         n, sx, sy = 0, 0.0, 0.0
         for j in range(arr.shape[1]):
@@ -1309,11 +1309,12 @@ def _hartley_weights(arr: FloatArray, mask: NDArray[np.bool_], mean: FloatArray,
 def _projective_moments(arr: FloatArray, mask: NDArray[np.bool_], c: FloatArray, s: FloatArray,
                         mean: FloatArray, cnt: NDArray[np.int64], spread: FloatArray,
                         sigma: FloatArray, mom: FloatArray) -> None:
-    """Per marker of samples ``arr`` (k, n, 2) (0 where not ``mask`` (k, n)) at phases with
-    cosines and sines ``c, s`` (n,): :func:`_sample_stats` and the moments ``mom`` (k, 4, 6) of the weights
-    ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of the normalised samples ``x̂ = σ (x - mean)`` over the phase
-    monomials ``[1, c, s, c², cs, s²]`` (see :func:`_projective_scores`); compiled, three passes
-    over each marker's samples (a dozen (k, n, 2) numpy passes and a GEMM before)."""
+    """Per marker of samples ``arr`` (k, n, 2) (read only where ``mask`` (k, n)) at phases with
+    cosines and sines ``c, s`` (n,): :func:`_sample_stats` and the moments ``mom`` (k, 4, 6) of
+    the weights ``[w, w x̂, w ŷ, w (x̂²+ŷ²)]`` of the normalised samples ``x̂ = σ (x - mean)``
+    over the phase monomials ``[1, c, s, c², cs, s²]`` (see :func:`_projective_scores`);
+    compiled, three passes over each marker's samples (a dozen (k, n, 2) numpy passes and a
+    GEMM before)."""
     _sample_stats(arr, mask, mean, cnt, spread, sigma)
     for k in range(arr.shape[0]):
         n, mx, my, sig = cnt[k], mean[k, 0], mean[k, 1], sigma[k]
@@ -1495,7 +1496,7 @@ class _Objective:
                              self.F, self.ms0)
         self.n_weights = 3 if model == "harmonic" else 4
         self.F1 = self.F.sum(axis=0).reshape(k, self.n_weights)  # the constant monomial's moments
-        # bound the batch: (g, 6, n) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
+        # bound the batch: (g, 4, n) monomials and (g, k, ·, 3, 3) matrices stay cache-sized
         self.chunk = max(1, min(8192 // max(k, 1), 32768 // max(t.size, 1)))
         self.n_evaluations = 0
 

@@ -895,9 +895,12 @@ class TraceEstimator:
         projective trajectory is proportional to the marker's depth, so, scaled to Ẑ at the
         reference phase, it gets the depth profile of an oblique orbit right (markers nearer and
         farther than Ẑ), which a single Ẑ gets wrong by the orbit's whole depth range; clipped
-        to 0.25-4 Ẑ. A marker the last fit does not trust takes, in each frame, the median orbit
-        depth of the trusted markers, if there are :data:`_BODY_MARKERS` of them (with
-        ``markers``: among those rows). All in one compiled call (:func:`_sample_depths`).
+        to 0.25-4 Ẑ. A marker the last fit does not trust (new in view, or its fit an outlier)
+        would take Ẑ, the depth in the fit's camera, wrong by the camera's motion since the
+        sample (150 px off after a 25 cm approach); the trusted markers' orbit depths say where
+        the body was seen from in each frame, so it takes their median there, if there are
+        :data:`_BODY_MARKERS` of them (with ``markers``: among those rows). All in one compiled
+        call (:func:`_sample_depths`).
         """
         if not self.depth_from_fit or self._fit_prev is None:
             return depth
