@@ -163,9 +163,10 @@ def accumulate_ray_sums(A: FloatArray, c: FloatArray, rays: FloatArray, position
     marker at a time, its 6 x 9 sums are a small array that each sample adds an outer product
     to (summing the 81 entries of A and 9 of c in place, a frame at a time, took 2.3x as long
     over a 64-marker window; numpy's version spent 40 µs of a 16-marker frame on allocating
-    and broadcasting (9, n, k) temporaries). Only A's lower triangle (the entries ``[i, j]``, j <= i, that
-    :func:`solve_orbits` reads) is read and written: :func:`mirror_lower` makes A whole
-    (:func:`add_ray_sums` does). Shapes unchecked: for the traces' own arrays, every frame."""
+    and broadcasting (9, n, k) temporaries). Only A's lower triangle (the entries ``[i, j]``,
+    j <= i, that :func:`solve_orbits` reads) is read and written: :func:`mirror_lower` makes A
+    whole (:func:`add_ray_sums` does). Shapes unchecked: for the traces' own arrays, every
+    frame."""
     k, n = rays.shape[0], rays.shape[1]
     mono = np.empty((n, 6))
     for j in range(n):

@@ -923,26 +923,31 @@ class TraceEstimator:
                 markers: NDArray[np.intp] | None = None) -> tuple[FloatArray, FloatArray]:
         """Times (n,) and samples (k, n, 2) of the newest ``last`` frames, compensated into
         ``camera_pose`` when compensating; ``markers``: only those rows."""
+        t, xy, _ = self._masked_window(camera_pose, depth, last, markers)
+        return t, xy
+
+    def _masked_window(self, camera_pose: pin.SE3, depth: float, last: int | None,
+                       markers: NDArray[np.intp] | None
+                       ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_] | None]:
+        """:meth:`_window` and, when compensating, the mask of the samples a fit takes (see
+        :func:`_compensate`); None: the raw samples, unchecked."""
         t = self.buffer.times(last)
         if not self.compensate:
             xy = self.buffer.raw(last)
-            return t, xy if markers is None else xy[markers]
-        Z = self._depths(t, depth, markers)
-        return t, self.buffer.compensated(camera_pose, Z, last, markers)
+            return t, xy if markers is None else xy[markers], None
+        xy, mask = self.buffer._compensated(camera_pose, self._depths(t, depth, markers), last,
+                                            markers)
+        return t, xy, mask
 
     def _fit_window(self, camera_pose: pin.SE3, depth: float, last: int, omega: float,
                     markers: NDArray[np.intp] | None = None) -> tuple[FloatArray, TrajectoryFit]:
         """The times (n,) of the newest ``last`` frames and the trajectories fitted to them at
         rate ``omega`` [rad/s], phase 0 at the newest (as :meth:`_window` then
-        :func:`fit_trajectories`, without checking the window the compensation made)."""
-        t = self.buffer.times(last)
-        if not self.compensate:
-            xy = self.buffer.raw(last)
-            xy = xy if markers is None else xy[markers]
+        :func:`fit_trajectories`, without checking a window the compensation made)."""
+        t, xy, mask = self._masked_window(camera_pose, depth, last, markers)
+        if mask is None:
             return t, fit_trajectories(t, xy, omega, self.model, t_ref=float(t[-1]),
                                        min_coverage=self.min_coverage, still_tol=self.still_tol)
-        xy, mask = self.buffer._compensated(camera_pose, self._depths(t, depth, markers), last,
-                                            markers)
         return t, fit_window(t, xy, mask, omega, self.model, float(t[-1]), self.min_coverage,
                              self.still_tol)
 

@@ -238,17 +238,17 @@ def test_omega_search_uses_the_best_seen_markers_only(monkeypatch: pytest.Monkey
 
     monkeypatch.setattr(traces_mod, "estimate_omega", spy)
     compensated: list[int] = []  # markers per compensation over the ω search's window, ω known
-    real_comp = TraceBuffer.compensated
+    real_comp = TraceBuffer._compensated  # (what every compensation of the traces calls)
 
-    def spy_comp(self: TraceBuffer, pose: pin.SE3, depth: object, last: int | None = None,
-                 markers: np.ndarray | None = None) -> np.ndarray:
-        out = real_comp(self, pose, depth, last, markers)  # type: ignore[arg-type]
+    def spy_comp(self: TraceBuffer, pose: pin.SE3, depth: object, last: int | None,
+                 markers: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        out, mask = real_comp(self, pose, depth, last, markers)  # type: ignore[arg-type]
         if est._omega is not None and \
                 out.shape[1] > 1.2 * est._frames_for(est._omega, est.window_revolutions):
             compensated.append(out.shape[0])  # more frames than a fit takes: the ω search's
-        return out
+        return out, mask
 
-    monkeypatch.setattr(TraceBuffer, "compensated", spy_comp)
+    monkeypatch.setattr(TraceBuffer, "_compensated", spy_comp)
     rng = np.random.default_rng(3)
     for i, ti in enumerate(t):
         xy = project(pts[i], cam)
