@@ -66,6 +66,28 @@ def spd_solve(A: FloatArray, b: FloatArray) -> FloatArray | None:
 
 
 @numba.njit(cache=True, error_model="numpy")
+def gram(A: FloatArray, B: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``AᵀB`` (n, n) for a symmetric product (``AᵀA``, or ``J_cᵀ(G J_c)`` with G symmetric:
+    the upper triangle summed, mirrored) and ``Aᵀe`` (n,), of A, B (m, n) and e (m,), compiled.
+    Each entry is one dot product over the rows, summed in row order: its running sum stays
+    in a register (accumulating row after row into the matrix took 1.8x as long with the
+    phase law's 126 x 6 L)."""
+    m, n = A.shape
+    AtB, Ate = np.empty((n, n)), np.empty(n)
+    for a in range(n):
+        acc = 0.0
+        for r in range(m):
+            acc += A[r, a] * e[r]
+        Ate[a] = acc
+        for b in range(a, n):
+            acc = 0.0
+            for r in range(m):
+                acc += A[r, a] * B[r, b]
+            AtB[a, b] = AtB[b, a] = acc
+    return AtB, Ate
+
+
+@numba.njit(cache=True, error_model="numpy")
 def numpy_sum(a: FloatArray, n: int) -> float:
     """``a[:n].sum()`` of a 1-D float array, compiled, in numpy's order for n <= 128 (eight
     partial sums, then pairs of them): bit for bit what ``np.sum`` gives there, so that a
@@ -96,6 +118,26 @@ def numpy_sum(a: FloatArray, n: int) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy")
+def cholesky_lower(G: FloatArray, shift: float, C: FloatArray) -> bool:
+    """The lower Cholesky factor of ``G + shift I`` (G (n, n) symmetric, its lower triangle
+    read) into C's lower triangle, compiled; False (C then partial) if a pivot is not > 0:
+    ``G + shift I`` is not numerically positive definite, or holds a NaN."""
+    n = G.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = G[i, j] + (shift if i == j else 0.0)
+            for k in range(j):
+                acc -= C[i, k] * C[j, k]
+            if i == j:
+                if not acc > 0.0:
+                    return False
+                C[i, i] = math.sqrt(acc)
+            else:
+                C[i, j] = acc / C[j, j]
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
 def smallest_eigenvector(G: FloatArray) -> FloatArray:
     """A unit eigenvector (n,) of the symmetric positive semi-definite G (n, n) for its smallest
     eigenvalue, compiled.
@@ -116,22 +158,7 @@ def smallest_eigenvector(G: FloatArray) -> FloatArray:
         dmin = min(dmin, G[i, i])
     if n > 1 and np.isfinite(trace) and trace > 0:
         C = np.empty((n, n))  # lower Cholesky factor of G + σI
-        ok = True
-        for i in range(n):
-            for j in range(i + 1):
-                acc = G[i, j] + (1e-12 * trace if i == j else 0.0)
-                for k in range(j):
-                    acc -= C[i, k] * C[j, k]
-                if i == j:
-                    if not acc > 0.0:
-                        ok = False
-                        break
-                    C[i, i] = math.sqrt(acc)
-                else:
-                    C[i, j] = acc / C[j, j]
-            if not ok:
-                break
-        if ok:
+        if cholesky_lower(G, 1e-12 * trace, C):
             v = np.empty(n)
             for i in range(n):  # (a fixed start: the same answer for the same G)
                 v[i] = 1.0 + 0.1 * i

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import lsq_linear
 
 from armservo._frozen import frozen
-from armservo._linalg import spd_solve, symmetric_eigh
+from armservo._linalg import cholesky_lower, gram, spd_solve, symmetric_eigh
 from armservo._validate import all_finite, check_shape
 from armservo.limits import VelocityBounds, within_bounds
 
@@ -148,36 +148,16 @@ def interaction_cost_into(L: FloatArray, Jc: FloatArray, e: FloatArray, gain: fl
     of L are summed once, into 6x6 (not into n x n through the (m, n) J), in loops (at these
     sizes BLAS's per-call cost was most of the time)."""
     n = Jc.shape[1]
-    G, b = _gram(L, L, e)
+    G, b = gram(L, L, e)
     GJ = np.zeros((6, n))
     for a in range(6):
         for c in range(6):
             gac = G[a, c]
             for j in range(n):
                 GJ[a, j] += gac * Jc[c, j]
-    JtJ, Jte = _gram(Jc, GJ, b)  # (once: the null space's and the cost's)
+    JtJ, Jte = gram(Jc, GJ, b)  # (once: the null space's and the cost's)
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, posture_gain * (q_home - q),
                _gram_nullspace(JtJ), H, g)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _gram(A: FloatArray, B: FloatArray, e: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``AᵀB`` (n, n) for a symmetric product (``AᵀA``, or ``J_cᵀ(G J_c)`` with G symmetric:
-    the upper triangle summed, mirrored) and ``Aᵀe`` (n,), of A, B (m, n) and e (m,), compiled
-    as loops."""
-    n = A.shape[1]
-    AtB, Ate = np.zeros((n, n)), np.zeros(n)
-    for r in range(A.shape[0]):
-        er = e[r]
-        for a in range(n):
-            ra = A[r, a]
-            Ate[a] += ra * er
-            for b in range(a, n):
-                AtB[a, b] += ra * B[r, b]
-    for a in range(n):
-        for b in range(a):
-            AtB[a, b] = AtB[b, a]
-    return AtB, Ate
 
 
 def nullspace(J: ArrayLike) -> FloatArray:
@@ -192,7 +172,7 @@ def nullspace(J: ArrayLike) -> FloatArray:
 def _nullspace(J: FloatArray) -> FloatArray:
     """Orthonormal basis (r, n) of the null space of J (m, n), compiled (see
     :func:`_gram_nullspace`)."""
-    return _gram_nullspace(_gram(J, J, np.zeros(J.shape[0]))[0])
+    return _gram_nullspace(gram(J, J, np.zeros(J.shape[0]))[0])
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -202,10 +182,21 @@ def _gram_nullspace(JtJ: FloatArray) -> FloatArray:
     The right singular vectors of J are the eigenvectors of JᵀJ (n x n, eigenvalues σ²,
     ascending): one small eigh (:func:`~armservo._linalg.symmetric_eigh`) instead of an SVD.
     Rank: σ > 1e-6 σ_max, i.e. σ² > 1e-12 σ²_max, well above the eigenvalues' round-off
-    (~1e-16 σ²_max)."""
+    (~1e-16 σ²_max).
+
+    The eigh is skipped when J has full column rank by a margin (the UR5's, away from its
+    singularities): if ``JᵀJ - 2e-12 tr(JᵀJ) I`` has a Cholesky factor, every σ² exceeds
+    2e-12 tr ≥ 2e-12 σ²_max (the factor's round-off, ~1e-15 tr, is well inside that margin),
+    so the null space is empty, as eigh would find; a sixth of eigh's time."""
     n = JtJ.shape[0]
     if n == 0:
         return np.empty((0, 0))
+    if all_finite(JtJ):
+        trace = 0.0
+        for i in range(n):
+            trace += JtJ[i, i]
+        if cholesky_lower(JtJ, -2e-12 * max(trace, 1e-24), np.empty((n, n))):
+            return np.empty((0, n))
     lam, V = symmetric_eigh(JtJ)
     tol = 1e-12 * max(lam[-1], 1e-24)
     null = 0
@@ -220,7 +211,7 @@ def _cost(J: FloatArray, e: FloatArray, gain: float, damping: float, posture_wei
           qdot_posture: FloatArray, N: FloatArray, H: FloatArray, g: FloatArray) -> None:
     """``H = JᵀJ + μI + εNᵀN``, ``g = λJᵀe - εNᵀN q̇_posture`` written into ``H, g``; compiled
     (ten small numpy calls before)."""
-    JtJ, Jte = _gram(J, J, e)
+    JtJ, Jte = gram(J, J, e)
     _gram_cost(JtJ, Jte, gain, damping, posture_weight, qdot_posture, N, H, g)
 
 

@@ -22,10 +22,18 @@ from scipy.linalg import lapack
 
 import armservo
 import armservo.servo as servo_mod
-from armservo._linalg import DPOSV, numpy_sum, smallest_eigenvector, spd_solve, symmetric_eigh
+from armservo._linalg import (
+    DPOSV,
+    cholesky_lower,
+    gram,
+    numpy_sum,
+    smallest_eigenvector,
+    spd_solve,
+    symmetric_eigh,
+)
 from armservo._validate import all_finite
 from armservo.limits import within_bounds
-from armservo.qp import interaction_cost
+from armservo.qp import _gram_nullspace, interaction_cost
 from armservo.traces import _pose_gap
 
 FloatArray = NDArray[np.float64]
@@ -242,6 +250,78 @@ def test_smallest_eigenvector_is_that_of_the_smallest_eigenvalue(n: int, m: int,
     assert abs(float(v @ G @ v) - lam[0]) <= 1e-12 * scale
     rho = float(v @ G @ v)
     assert np.abs(G @ v - rho * v).max() <= 1e-11 * scale
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 130), st.integers(1, 7), st.integers(0, 2**32 - 1), st.booleans())
+def test_gram_is_the_row_by_row_sum_bit_for_bit(m: int, n: int, seed: int, same: bool) -> None:
+    """``AᵀB`` summed in row order, its upper triangle mirrored, and ``Aᵀe``: what the loops
+    that added row after row into the matrix gave (their sums in numpy's row-by-row form)."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((m, n)) * 10.0 ** rng.integers(-6, 7, (m, n))
+    B = A if same else rng.standard_normal((m, n))
+    e = rng.standard_normal(m)
+    AtB, Ate = np.zeros((n, n)), np.zeros(n)
+    for r in range(m):
+        AtB += np.outer(A[r], B[r])
+        Ate += A[r] * e[r]
+    upper = np.triu(AtB)
+    G, b = gram(A, B, e)
+    np.testing.assert_array_equal(G, upper + np.triu(upper, 1).T)
+    np.testing.assert_array_equal(b, Ate)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 8), st.integers(1, 40), st.integers(0, 2**32 - 1), _kinds,
+       st.sampled_from([0.0, 1e-12, -1e-12, 1e-3]))
+def test_cholesky_lower_is_numpys_or_says_not_positive_definite(n: int, m: int, seed: int,
+                                                                kind: str, shift: float) -> None:
+    """A factor of ``G + shift I`` (a shift relative to G's trace) to round-off, and False
+    where it is not positive definite (a margin apart: both round)."""
+    G = _symmetric(n, m, seed, kind)
+    shifted = G + shift * np.trace(np.abs(G)) * np.eye(n)
+    C = np.zeros((n, n))
+    ok = cholesky_lower(G, shift * float(np.trace(np.abs(G))), C)
+    lam = np.linalg.eigvalsh(shifted)
+    scale = max(float(np.abs(lam).max()), 1e-300)
+    if lam[0] > 1e-10 * scale:
+        assert ok
+    if lam[0] < -1e-10 * scale:
+        assert not ok
+    if ok:
+        L = np.tril(C)
+        assert np.all(np.diag(L) > 0)
+        np.testing.assert_allclose(L @ L.T, shifted, rtol=0, atol=1e-12 * n * scale)
+
+
+def test_cholesky_lower_refuses_nan() -> None:
+    G = np.eye(3)
+    G[2, 1] = G[1, 2] = np.nan
+    assert not cholesky_lower(G, 0.0, np.empty((3, 3)))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 7), st.integers(0, 2**32 - 1), st.floats(-15.0, 0.0),
+       st.integers(0, 3), st.booleans())
+def test_the_null_space_skips_its_eigh_only_where_eigh_finds_none(
+        n: int, seed: int, log_weakest: float, weak: int, scaled: bool) -> None:
+    """The Cholesky test that skips the eigh at full rank decides as the eigh does: the
+    null space (the eigenvectors with σ² <= 1e-12 σ²_max) of JᵀJ with ``weak`` eigenvalues
+    10^log_weakest times the largest, the threshold crossed; NaN and zero matrices too."""
+    rng = np.random.default_rng(seed)
+    Q = np.linalg.qr(rng.standard_normal((n, n)))[0]
+    lam = 10.0 ** rng.uniform(-2, 0, n)
+    lam[-1] = 1.0
+    lam[:min(weak, n - 1)] = 10.0 ** log_weakest
+    JtJ = (Q * lam) @ Q.T * (1e-30 if scaled else 1.0)
+    JtJ = 0.5 * (JtJ + JtJ.T)
+    w, V = symmetric_eigh(JtJ)
+    expect = int(np.sum(w <= 1e-12 * max(w[-1], 1e-24)))
+    N = _gram_nullspace(JtJ)
+    assert N.shape == (expect, n)
+    np.testing.assert_array_equal(N, np.ascontiguousarray(V[:, :expect].T))
+    for bad in (np.full((n, n), np.nan), np.zeros((n, n))):
+        assert _gram_nullspace(bad).shape[1] == n
 
 
 def test_eigen_kernels_of_a_non_finite_matrix_give_nan_not_an_exception() -> None:

@@ -23,7 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from armservo._linalg import smallest_eigenvector
+from armservo._linalg import gram, smallest_eigenvector
 from armservo._validate import check_shape
 from armservo.fits import AnyModel, as_params, point_at, trajectory_points
 from armservo.interaction import point_rows
@@ -177,19 +177,11 @@ def _aligned_interaction(x_hat: np.ndarray, d: np.ndarray, inv_z: np.ndarray, L:
         tr = d[r // 2, r % 2] / nt
         for j in range(6):
             tL[j] += tr * L[r, j]
-    G = np.zeros((6, 6))  # LᵀL of the projected L
     for r in range(rows):
         tr = d[r // 2, r % 2] / nt
         for j in range(6):
             L[r, j] -= tr * tL[j]
-        for a in range(6):
-            la = L[r, a]
-            for b in range(a, 6):
-                G[a, b] += la * L[r, b]
-    for a in range(6):
-        for b in range(a):
-            G[a, b] = G[b, a]
-    v = smallest_eigenvector(G)
+    v = smallest_eigenvector(gram(L, L, np.zeros(rows))[0])  # (LᵀL of the projected L)
     for r in range(rows):
         Lv = 0.0
         for j in range(6):
