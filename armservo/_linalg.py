@@ -70,7 +70,7 @@ def gram(A: FloatArray, B: FloatArray, e: FloatArray) -> tuple[FloatArray, Float
     """``AᵀB`` (n, n) for a symmetric product (``AᵀA``, or ``J_cᵀ(G J_c)`` with G symmetric:
     the upper triangle summed, mirrored) and ``Aᵀe`` (n,), of A, B (m, n) and e (m,), compiled.
     Each entry is one dot product over the rows, summed in row order: its running sum stays
-    in a register (accumulating row after row into the matrix took 1.8x as long with the
+    in a register (accumulating row after row into the matrix took 1.7x as long with the
     phase law's 126 x 6 L)."""
     m, n = A.shape
     AtB, Ate = np.empty((n, n)), np.empty(n)

@@ -254,8 +254,8 @@ def solve_orbits(A: FloatArray, c: FloatArray, prior: FloatArray, prior_weight: 
     innermost loop (each marker's operations in the order of a solve of its own, the same
     bits), which the compiler vectorises: a third of the time of one solve after another with
     64 markers. The factor is packed (row i of its lower triangle from ``i(i+1)/2``, 45 rows
-    of k) and each entry reduced in place, rows taken as views: 0.8x the time of a full 9x9
-    copy reduced through a separate running sum, the same bits."""
+    of k) and each entry reduced in place, rows taken as views: 0.7-0.8x the time of a full
+    9x9 copy reduced through a separate running sum, the same bits."""
     k = A.shape[0]
     mu = np.zeros(k)
     for m in range(k):

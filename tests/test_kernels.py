@@ -274,8 +274,8 @@ def test_gram_is_the_row_by_row_sum_bit_for_bit(m: int, n: int, seed: int, same:
 @settings(max_examples=300, deadline=None)
 @given(st.integers(1, 8), st.integers(1, 40), st.integers(0, 2**32 - 1), _kinds,
        st.sampled_from([0.0, 1e-12, -1e-12, 1e-3]))
-def test_cholesky_lower_is_numpys_or_says_not_positive_definite(n: int, m: int, seed: int,
-                                                                kind: str, shift: float) -> None:
+def test_cholesky_lower_factors_or_says_not_positive_definite(n: int, m: int, seed: int,
+                                                              kind: str, shift: float) -> None:
     """A factor of ``G + shift I`` (a shift relative to G's trace) to round-off, and False
     where it is not positive definite (a margin apart: both round)."""
     G = _symmetric(n, m, seed, kind)
