@@ -27,6 +27,14 @@ def _rays(M: np.ndarray, phases: np.ndarray, positions: np.ndarray, rng: np.rand
     return (X - positions) * rng.uniform(0.5, 3.0, size=X.shape[:2])[..., None]
 
 
+def _rays_from_moving_camera(rng: np.random.Generator, M: np.ndarray, phases: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Camera positions (n, 3) [m] scattered by ~5 cm and their rays (k, n, 3) to the orbits
+    ``M`` at ``phases`` (n,) (:func:`_rays`)."""
+    positions = rng.normal(scale=0.05, size=(phases.shape[0], 3))
+    return positions, _rays(M, phases, positions, rng)
+
+
 def _project(M: np.ndarray, phases: np.ndarray, position: np.ndarray) -> np.ndarray:
     """Normalised images (k, n, 2) of the orbit points seen from ``position`` (camera axes = world)."""
     U = np.stack([np.cos(phases), np.sin(phases), np.ones_like(phases)])
@@ -53,8 +61,7 @@ def test_the_sums_add_up_over_frames() -> None:
     rng = np.random.default_rng(1)
     M = _orbits(rng, 3)
     phases = np.linspace(0.0, 3.0, 40)
-    positions = rng.normal(scale=0.05, size=(40, 3))
-    rays = _rays(M, phases, positions, rng)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
     rays[1, 5] = np.nan
     whole = ray_sums(rays, positions, phases)
     first = ray_sums(rays[:, :33], positions[:33], phases[:33])
@@ -69,8 +76,7 @@ def test_the_sums_are_the_documented_kronecker_products_and_add_bit_for_bit() ->
     rng = np.random.default_rng(7)
     M = _orbits(rng, 4)
     phases = np.linspace(0.0, 4.0, 30)
-    positions = rng.normal(scale=0.05, size=(30, 3))
-    rays = _rays(M, phases, positions, rng)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
     rays[2, 4] = np.nan
     A, c = ray_sums(rays, positions, phases)
     for m in range(4):
@@ -113,8 +119,7 @@ def test_markers_never_seen_keep_the_prior_and_nothing_is_non_finite(
     rng = np.random.default_rng(seed)
     M = _orbits(rng, k)
     phases = rng.uniform(-10, 10, size=n)
-    positions = rng.normal(scale=0.05, size=(n, 3))
-    rays = _rays(M, phases, positions, rng)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
     rays[rng.random((k, n)) < 0.5] = np.nan
     rays[0] = np.nan
     T, c = ray_sums(rays, positions, phases)
@@ -130,8 +135,8 @@ def test_one_frame_adds_two_equations_per_seen_marker(n: int) -> None:
     rng = np.random.default_rng(3)
     M = _orbits(rng, 2)
     phases = rng.uniform(0, 6, size=n)
-    positions = rng.normal(scale=0.05, size=(n, 3))
-    A, _ = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
+    A, _ = ray_sums(rays, positions, phases)
     np.testing.assert_allclose(np.trace(A, axis1=1, axis2=2), 4.0 * n)
     assert np.all(np.linalg.matrix_rank(A, tol=1e-9) == min(2 * n, 9))
 
@@ -142,8 +147,8 @@ def test_the_solve_is_that_of_the_documented_normal_equations() -> None:
     rng = np.random.default_rng(4)
     M = _orbits(rng, 3)
     phases = rng.uniform(0, 6, size=25)
-    positions = rng.normal(scale=0.05, size=(25, 3))
-    A, c = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
+    A, c = ray_sums(rays, positions, phases)
     prior = M + 0.02
     got = orbits_from_rays(A, c, prior, 0.1)
     for i in range(3):
@@ -164,8 +169,8 @@ def test_the_solves_of_many_markers_are_each_markers_own(k: int) -> None:
     rng = np.random.default_rng(k)
     M = _orbits(rng, k)
     phases = rng.uniform(0, 6, size=30)
-    positions = rng.normal(scale=0.05, size=(30, 3))
-    A, c = ray_sums(_rays(M, phases, positions, rng), positions, phases)
+    positions, rays = _rays_from_moving_camera(rng, M, phases)
+    A, c = ray_sums(rays, positions, phases)
     prior = M + 0.01
     every = orbits_from_rays(A, c, prior, 1e-3)
     bad = A.copy()
