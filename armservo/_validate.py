@@ -66,6 +66,27 @@ def positive(value: float, name: str) -> float:
     return v
 
 
+def nonnegative(value: float, name: str) -> float:
+    """Return ``value`` as a float if finite and >= 0, else raise ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+    return v
+
+
+def count(value: int, name: str, minimum: int = 1) -> int:
+    """Return ``value`` as an int if it is a whole number >= ``minimum``, else raise (TypeError
+    for a non-integer, ValueError for too small) naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+    return int(value)
+
+
 def check_shape(arr: NDArray[np.float64], shape: tuple[int | None, ...], name: str) -> None:
     """Raise a ValueError naming ``name`` unless ``arr.shape`` matches ``shape`` (None: any
     length). For the arguments of compiled kernels, which do not check their indices."""

@@ -8,6 +8,7 @@ is what the interaction matrices expect.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -140,15 +141,22 @@ class Arm:
         except (RuntimeError, ValueError) as exc:
             raise ValueError(f"{path}: Pinocchio cannot parse this URDF: {exc}") from None
 
-        locked: dict[str, float | None] = (
-            {str(k): float(v) for k, v in locked_joints.items()}
-            if isinstance(locked_joints, Mapping)
-            else {str(k): None for k in locked_joints}
-        )
+        locked: dict[str, float | None] = {}
+        if isinstance(locked_joints, Mapping):
+            for k, v in locked_joints.items():
+                try:
+                    locked[str(k)] = float(v)
+                except (TypeError, ValueError):
+                    raise TypeError(f"locked joint {k!r}: position must be a number, got {v!r}"
+                                    ) from None
+        else:
+            locked = {str(k): None for k in locked_joints}
         joint_names = list(full.names)[1:]
         lock_ids: list[int] = []
         q_ref = pin.neutral(full)
         for jname, pos in locked.items():
+            if pos is not None and not math.isfinite(pos):
+                raise ValueError(f"locked joint {jname!r}: position must be finite, got {pos!r}")
             if not full.existJointName(jname):
                 raise ValueError(f"locked joint {jname!r} is not in the URDF; joints: {joint_names}")
             jid = full.getJointId(jname)

@@ -765,7 +765,8 @@ def trajectory_points(
 def trajectory_point(model: AnyModel, params: FloatArray, phase: float
                      ) -> tuple[FloatArray, FloatArray]:
     """Position and tangent (k, 2) at one phase [rad]: :func:`trajectory_points` for m = 1,
-    compiled (the phase law refines τ* with it every frame, the traces check a carried fit)."""
+    through the compiled :func:`point_at` (which the phase law's τ* refinement and the traces'
+    check of a carried fit call directly, on arrays already checked)."""
     params = as_params(model, params)
     k = params.shape[0]
     x, d = np.empty((k, 2)), np.empty((k, 2))

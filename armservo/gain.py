@@ -22,6 +22,7 @@ of 60 closed-loop runs (Panda and UR5, axes x, y, oblique, 0.1-2 rad/s, two seed
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,8 @@ class AdaptiveGain:
     def __post_init__(self) -> None:
         for name in ("at_zero", "at_infinity", "slope_at_zero"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                    or not (math.isfinite(float(value)) and float(value) > 0):
                 raise ValueError(f"AdaptiveGain.{name} must be finite and > 0, got {value!r}")
         if self.at_infinity > self.at_zero:
             raise ValueError(f"AdaptiveGain.at_infinity ({self.at_infinity}) must not exceed "

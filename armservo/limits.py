@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armservo._frozen import frozen
+from armservo._validate import nonnegative, positive
 
 FloatArray = NDArray[np.float64]
 
@@ -54,9 +55,15 @@ class JointLimits:
         q_min, q_max: position limits (n,) [rad].
         v_max: velocity limits (n,) [rad/s].
         a_max: acceleration limits (n,) [rad/s²].
-        position_margin: distance kept from the position limits [rad].
+        position_margin: distance kept from the position limits [rad], finite and >= 0
+            (capped at a quarter of each joint's range).
         position_gain: γ in (0, 1]: fraction of the remaining distance one tick may cover.
         velocity_scale: fraction of ``v_max`` the servo may use, in (0, 1].
+
+    Raises:
+        ValueError / TypeError: limits of different shapes, not finite (``q_min``, ``q_max``)
+            or not > 0 (``v_max``, ``a_max``), or a parameter out of its range; the message
+            names it.
     """
 
     def __init__(
@@ -70,24 +77,29 @@ class JointLimits:
         position_gain: float = 0.5,
         velocity_scale: float = 1.0,
     ) -> None:
+        scale, gain = positive(velocity_scale, "velocity_scale"), positive(position_gain,
+                                                                           "position_gain")
+        if scale > 1:
+            raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale!r}")
+        if gain > 1:
+            raise ValueError(f"position_gain must be in (0, 1], got {position_gain!r}")
+        margin = nonnegative(position_margin, "position_margin")
         self.q_min = np.asarray(q_min, dtype=float)
         self.q_max = np.asarray(q_max, dtype=float)
-        self.v_max = np.asarray(v_max, dtype=float) * float(velocity_scale)
+        self.v_max = np.asarray(v_max, dtype=float) * scale
         self.a_max = np.asarray(a_max, dtype=float)
         n = self.q_min.shape
         if not (self.q_max.shape == self.v_max.shape == self.a_max.shape == n):
             raise ValueError("q_min, q_max, v_max and a_max must have the same shape")
+        if not (np.all(np.isfinite(self.q_min)) and np.all(np.isfinite(self.q_max))):
+            raise ValueError("q_min and q_max must be finite")
         if np.any(self.q_max < self.q_min):
             raise ValueError("q_max must be >= q_min")
-        if np.any(self.v_max <= 0) or np.any(self.a_max <= 0):
+        if not (np.all(self.v_max > 0) and np.all(self.a_max > 0)):
             raise ValueError("velocity and acceleration limits must be > 0")
-        if not 0 < position_gain <= 1:
-            raise ValueError(f"position_gain must be in (0, 1], got {position_gain}")
-        if not 0 < velocity_scale <= 1:
-            raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale}")
         # A margin larger than half the range would invert the interval: cap it.
-        self.margin = np.minimum(float(position_margin), 0.25 * (self.q_max - self.q_min))
-        self.gain = float(position_gain)
+        self.margin = np.minimum(margin, 0.25 * (self.q_max - self.q_min))
+        self.gain = gain
         self._hi = self.q_max - self.margin  # the limits the margin leaves [rad]
         self._lo = self.q_min + self.margin
 
@@ -122,6 +134,16 @@ def within_bounds(x: FloatArray, lb: FloatArray, ub: FloatArray) -> bool:
         return False
     for j in range(x.shape[0]):  # noqa: SIM110 - numba compiles no generator into all()
         if not (lb[j] <= x[j] <= ub[j]):  # (NaN fails)
+            return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
+def is_box(lb: FloatArray, ub: FloatArray) -> bool:
+    """Whether float (n,) arrays ``lb, ub`` are finite with ``lb <= ub`` (a box a command can
+    lie in), compiled."""
+    for j in range(lb.shape[0]):  # noqa: SIM110 - numba compiles no generator into all()
+        if not (-math.inf < lb[j] <= ub[j] < math.inf):  # (NaN fails)
             return False
     return True
 

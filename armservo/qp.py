@@ -27,7 +27,7 @@ from scipy.optimize import lsq_linear
 from armservo._frozen import frozen
 from armservo._linalg import cholesky_lower, gram, spd_solve, symmetric_eigh
 from armservo._validate import all_finite, check_shape
-from armservo.limits import VelocityBounds, within_bounds
+from armservo.limits import VelocityBounds, is_box, within_bounds
 
 FloatArray = NDArray[np.float64]
 
@@ -287,6 +287,11 @@ class QPSolver:
         self._no_rows = np.zeros((0, self.n))
         self._sense = np.zeros(self.n, dtype=ctypes.c_int)
 
+    def reset(self) -> None:
+        """Forget the warm start: the next solve sets OSQP's workspace up afresh, as a new
+        solver's first does (so a reset servo repeats a new one's run bit for bit)."""
+        self._osqp = None
+
     def _solve_osqp(self, H: FloatArray, g: FloatArray, lb: FloatArray, ub: FloatArray
                     ) -> tuple[FloatArray | None, str]:
         Px = H[self._rows, self._cols]
@@ -368,8 +373,9 @@ class QPSolver:
         interior test then skips its Cholesky solve); None: computed here when needed.
 
         Raises:
-            ValueError: H, g or the bounds not of the solver's size (API misuse; bad values,
-                NaN included, give a FAILED result and the rest command instead)."""
+            ValueError: H, g or the bounds not of the solver's size, or bounds that are not
+                finite with ``lb <= ub`` (API misuse: no command is admissible then; bad values
+                of H or g, NaN included, give a FAILED result and the rest command instead)."""
         H = np.asarray(H, dtype=float)
         g = np.asarray(g, dtype=float)
         lb, ub = bounds.lb, bounds.ub
@@ -380,6 +386,8 @@ class QPSolver:
             raise ValueError(f"H, g and the bounds must have shapes ({n}, {n}), ({n},) and "
                              f"({n},) for this {n}-variable solver, got {H.shape}, {g.shape} "
                              f"and {lb.shape} / {ub.shape}")
+        if not is_box(lb, ub):
+            raise ValueError(f"the bounds must be finite with lb <= ub, got lb={lb} and ub={ub}")
         # (the fallback, bounds.rest_command(), is only built when a solve fails)
         if not (all_finite(H) and all_finite(g)):
             return QPResult(bounds.rest_command(), QPStatus.FAILED, "non-finite cost")

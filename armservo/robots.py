@@ -194,8 +194,8 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
     if not isinstance(locked, dict):
         raise RobotConfigError(f"{path}: key 'locked_joints' must be a table name = position")
     for k, v in locked.items():
-        if not isinstance(v, (int, float)) or isinstance(v, bool):
-            raise RobotConfigError(f"{path}: locked_joints.{k} must be a number")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise RobotConfigError(f"{path}: locked_joints.{k} must be a finite number, got {v!r}")
 
     camera = _get(data, "camera", dict, path)
     parent = _get(camera, "parent", str, path)

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from armservo._frozen import frozen
 from armservo._linalg import DPOSV, numpy_sum, posv
-from armservo._validate import all_finite, as_points, as_vector, positive
+from armservo._validate import all_finite, as_points, as_vector, count, nonnegative, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.gain import AdaptiveGain
@@ -153,7 +153,10 @@ class VisualServo:
             27° off) first moved the UR5's camera at 0.5-1 m/s, and a window compensated
             across half a metre of motion sent the ω estimate from 1.0 to 0.6 rad/s.
         max_camera_rate: the same for the camera's angular speed [rad/s], or None.
-        law_options: passed to the law's constructor.
+        law_options: passed to the law's constructor (with a law given by name; a law
+            already built takes none). In stop-and-go mode a trace law given by name defaults
+            to ``compensate=False, settled_window_revolutions=0`` (the camera is still while
+            it observes); a law instance keeps its own options.
 
     Raises:
         ValueError / TypeError: wrong shapes, non-finite desired pixels, bad numbers, unknown
@@ -200,18 +203,15 @@ class VisualServo:
         self.dt = positive(dt, "dt")
         self.gain: float | AdaptiveGain = gain if isinstance(gain, AdaptiveGain) \
             else positive(gain, "gain")
-        self.damping = float(damping)
-        self.posture_weight = float(posture_weight)
-        self.posture_gain = float(posture_gain)
-        if min(self.damping, self.posture_weight, self.posture_gain) < 0:
-            raise ValueError("damping, posture_weight and posture_gain must be >= 0")
+        self.damping = nonnegative(damping, "damping")
+        self.posture_weight = nonnegative(posture_weight, "posture_weight")
+        self.posture_gain = nonnegative(posture_gain, "posture_gain")
         if mode not in ("continuous", "stop_and_go"):
             raise ValueError(f"mode must be 'continuous' or 'stop_and_go', got {mode!r}")
-        if (observe_frames is not None and int(observe_frames) < 1) \
-                or (move_frames is not None and int(move_frames) < 1):
-            raise ValueError("observe_frames and move_frames must be >= 1")
+        if observe_frames is not None:
+            observe_frames = count(observe_frames, "observe_frames")
         self.mode = mode
-        self.move_frames = None if move_frames is None else int(move_frames)
+        self.move_frames = None if move_frames is None else count(move_frames, "move_frames")
         if mode == "stop_and_go" and isinstance(law, str) and keeps_traces(law):
             # The camera is still while observing: nothing to compensate. Each cycle fits its
             # own observation, on the last window_revolutions of it, as the paper's Algorithm 1
@@ -256,6 +256,7 @@ class VisualServo:
         self._move_for = 0  # frames the current move lasts
         self._move_task: LawOutput | None = None
         self.law.reset()
+        self.qp.reset()
 
     @property
     def last_command(self) -> FloatArray:
@@ -365,7 +366,8 @@ class VisualServo:
             self._moved += 1
             if self._moved <= self._move_for and self._move_task is not None:
                 return self._move_task
-            self._phase, self._collected = "observe", -1
+            # (the move's task is spent: observing ticks report none, not its stale error)
+            self._phase, self._collected, self._move_task = "observe", -1, None
         at_rest = bool(np.all(self._qdot_prev == 0.0))
         if not at_rest:
             return None  # still decelerating: samples would not form an ellipse

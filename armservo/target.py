@@ -113,7 +113,8 @@ def square_markers(side: float = 0.1) -> FloatArray:
     return np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]])
 
 
-#: Marker layouts on the satellite's front face, as (u, v) in units of the face half-width.
+#: Marker layouts on the satellite's front face, as (u, v) in units of ``marker_span`` (the
+#: square's edge: its corners at ±marker_span/2).
 LAYOUTS: dict[str, tuple[tuple[float, float], ...]] = {
     # The paper's 4 corners of a square.
     "square": ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)),

@@ -23,7 +23,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from armservo._frozen import frozen
-from armservo._validate import check_shape
+from armservo._validate import check_shape, count
 from armservo.fits import (
     _MAX_COORD,
     FitStatus,
@@ -108,7 +108,8 @@ class TraceBuffer:
     so that the newest n frames are always one contiguous slice, oldest first: windows are
     views, never gathers. Each observation is also stored as its viewing ray in the world frame,
     ``R_j [x, y, 1]ᵀ``, computed once at capture, so that ego-motion compensation of a window
-    is one (n·k, 3) x (3, 3) product instead of one pose product per sample.
+    takes each sample's ray as it is (the compiled ``_compensate``) instead of one pose product
+    per sample.
 
     Args:
         k: number of markers.
@@ -541,7 +542,8 @@ class TraceEstimate:
     Attributes:
         status: :class:`TraceStatus`.
         fit: the trajectory fit (compensated into the current camera), or None.
-        omega: estimated spin rate [rad/s] (0 when still or unknown).
+        omega: estimated spin rate [rad/s]: 0 when still or unknown; on an estimate that is not
+            OK it may be the search's candidate, not yet trusted.
         valid: (k,) markers whose fit is trusted.
         n_frames: frames used.
         span_s: time spanned by the frames used [s].
@@ -782,7 +784,10 @@ class TraceEstimator:
         self.window_revolutions = float(window_revolutions)
         self.omega_window_revolutions = max(float(omega_window_revolutions), self.window_revolutions)
         self.min_coverage = float(min_coverage)
-        self.min_markers = int(min_markers)
+        self.min_markers = count(min_markers, "min_markers")
+        if self.min_markers > self.k:
+            raise ValueError(f"min_markers ({self.min_markers}) exceeds the {self.k} markers: no "
+                             "fit could ever be trusted")
         self.still_tol = float(still_tol)
         self.min_still_s = float(min_still_s)
         self.min_frames = max(5, math.ceil(min_window_s * self.fps))

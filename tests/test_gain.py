@@ -48,6 +48,13 @@ def test_bad_parameters_raise_naming_them(kw: dict[str, Any], name: str) -> None
         AdaptiveGain(**kw)
 
 
+def test_numpy_numbers_are_numbers_and_booleans_are_not() -> None:
+    g = AdaptiveGain(at_zero=np.int64(2), at_infinity=np.float32(0.5))
+    assert g([0.0]) == 2.0
+    with pytest.raises(ValueError, match="at_zero"):
+        AdaptiveGain(at_zero=True)
+
+
 def _classic_from_the_far_ur5_start(gain: float | AdaptiveGain,
                                     max_camera_speed: float | None = None) -> tuple[int, float]:
     """(markers seen, image error [px]) after 30 s of the classic law on a still target, from

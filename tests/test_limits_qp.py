@@ -216,24 +216,39 @@ def test_bounds_at_rest_in_the_middle_are_the_acceleration_box() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs",
+    ("kwargs", "word"),
     [
-        {"q_min": [0.0, 0.0]},
-        {"v_max": [1.0, 1.0, 1.0]},
-        {"q_max": [-2.0]},
-        {"v_max": [0.0]},
-        {"a_max": [-1.0]},
-        {"position_gain": 0.0},
-        {"position_gain": 1.5},
-        {"velocity_scale": 0.0},
-        {"velocity_scale": 2.0},
+        ({"q_min": [0.0, 0.0]}, "same shape"),
+        ({"v_max": [1.0, 1.0, 1.0]}, "same shape"),
+        ({"q_max": [-2.0]}, "q_max must be >= q_min"),
+        ({"v_max": [0.0]}, "velocity and acceleration limits"),
+        ({"a_max": [-1.0]}, "velocity and acceleration limits"),
+        ({"position_gain": 0.0}, "position_gain"),
+        ({"position_gain": 1.5}, "position_gain"),
+        ({"velocity_scale": 0.0}, "velocity_scale"),
+        ({"velocity_scale": 2.0}, "velocity_scale"),
+        ({"velocity_scale": math.nan}, "velocity_scale"),
+        ({"position_margin": math.nan}, "position_margin"),
+        ({"position_margin": -0.3}, "position_margin"),
+        ({"position_margin": math.inf}, "position_margin"),
+        ({"q_min": [-math.inf]}, "finite"),
+        ({"q_max": [math.nan]}, "finite"),
+        ({"v_max": [math.nan]}, "velocity and acceleration limits"),
+        ({"a_max": [math.nan]}, "velocity and acceleration limits"),
     ],
 )
-def test_joint_limits_constructor_errors(kwargs: dict[str, Any]) -> None:
+def test_joint_limits_constructor_errors(kwargs: dict[str, Any], word: str) -> None:
+    """Each bad limit or parameter is refused, named (a NaN margin made every bound NaN, a
+    negative one widened the limits)."""
     args: dict[str, Any] = {"q_min": [-1.0], "q_max": [1.0], "v_max": [1.0], "a_max": [1.0]}
     args.update(kwargs)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=word):
         JointLimits(**args)
+
+
+def test_joint_limits_name_a_non_numeric_parameter() -> None:
+    with pytest.raises(TypeError, match="position_margin"):
+        JointLimits([-1.0], [1.0], [1.0], [1.0], position_margin="wide")  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -440,13 +455,27 @@ def test_daqp_called_directly_answers_as_through_qpsolvers(prob: QPProblem) -> N
 
 
 def test_daqp_without_a_solution_says_its_exit_flag() -> None:
-    """An infeasible box (lb > ub: only ever a caller's) is no solution from daqp: its exit
-    flag is in the detail, and the command is the exact fallback's or the rest command."""
+    """A cost that is not convex (only ever a caller's: the servo's H is positive definite) is
+    no solution from daqp: its exit flag is in the detail, and the command is the rest
+    command."""
     pytest.importorskip("daqp")
-    H, g = np.eye(2), np.array([1.0, -1.0])
-    res = QPSolver(2, "daqp", interior=False).solve(
-        H, g, VelocityBounds(np.array([0.5, 0.0]), np.array([0.2, 1.0])))
-    assert re.search(r"daqp exit flag -\d+", res.detail) and np.all(np.isfinite(res.qdot))
+    H, g = np.diag([1.0, -1.0]), np.array([1.0, -1.0])
+    bounds = VelocityBounds(np.array([-1.0, 0.5]), np.array([1.0, 1.0]))
+    res = QPSolver(2, "daqp", interior=False).solve(H, g, bounds)
+    assert res.status is QPStatus.FAILED
+    assert re.search(r"daqp exit flag -\d+", res.detail)
+    np.testing.assert_array_equal(res.qdot, bounds.rest_command())
+
+
+@pytest.mark.parametrize(("lb", "ub"), [([0.5, 0.0], [0.2, 1.0]), ([np.nan, 0.0], [1.0, 1.0]),
+                                        ([-1.0, -np.inf], [1.0, 1.0]), ([-1.0, 0.0], [1.0, np.inf])])
+def test_qp_refuses_bounds_no_command_can_lie_in(lb: list[float], ub: list[float]) -> None:
+    """Bounds that are not finite with lb <= ub (a caller's mistake: the servo's always are)
+    admit no command, not even the rest command: a ValueError, whatever the backend."""
+    for solver in ("osqp", "daqp"):
+        with pytest.raises(ValueError, match="bounds must be finite with lb <= ub"):
+            QPSolver(2, solver).solve(np.eye(2), np.zeros(2),
+                                      VelocityBounds(np.array(lb), np.array(ub)))
 
 
 @pytest.mark.parametrize("interior", [True, False])

@@ -195,6 +195,10 @@ LOAD_ERRORS = [
     ("missing-camera-parent", template().replace('parent = "tool0"', ""), ["parent"]),
     ("locked-value-non-number", template(locked='wrist_3_joint = "closed"'),
      ["locked_joints", "wrist_3_joint"]),
+    ("locked-value-nan", template(locked="wrist_3_joint = nan"), ["locked_joints", "wrist_3_joint",
+                                                                 "finite"]),
+    ("locked-value-inf", template(locked="wrist_3_joint = -inf"), ["locked_joints",
+                                                                  "wrist_3_joint", "finite"]),
     ("missing-limits-table", template(velocity=None, acceleration=None).replace("[limits]", ""),
      ["limits"]),
 ]
@@ -342,6 +346,16 @@ def test_from_urdf_unknown_names_list_what_the_urdf_has() -> None:
         Arm.from_urdf(urdf, locked_joints=["no_such_joint"])
     for joint in UR_JOINTS:
         assert joint in str(exc.value)
+
+
+@pytest.mark.parametrize(("position", "error"), [(math.nan, ValueError), (math.inf, ValueError),
+                                                 ("closed", TypeError), (None, TypeError)])
+def test_from_urdf_locked_position_must_be_a_finite_number(position: object, error: type) -> None:
+    """A NaN position used to build an arm whose camera pose was NaN; inf was clipped
+    silently."""
+    urdf, _ = resolve_example_robot_data(UR3_URDF)
+    with pytest.raises(error, match="wrist_3_joint"):
+        Arm.from_urdf(urdf, locked_joints={"wrist_3_joint": position})
 
 
 def test_resolve_example_robot_data_unknown_file() -> None:

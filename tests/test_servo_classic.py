@@ -116,6 +116,20 @@ def test_classic_servo_converges_safely_on_a_static_target(
                                    arm.camera_jacobian(log.q[i]) @ log.qdot[i], atol=1e-12)
 
 
+@pytest.mark.parametrize("solver", ["osqp", "daqp"])
+def test_a_reset_servo_repeats_a_new_ones_run_bit_for_bit(panda: Arm, solver: str) -> None:
+    """``reset`` forgets the backend's warm start too: OSQP's workspace kept from the run
+    before moved a rerun's joints by up to 2.4e-4 rad."""
+    sc = make_scenario(panda, seed=1)
+    servo = classic_servo(sc, solver=solver)
+    first = simulate(servo, sc.world(), sc.q_start, 4.0)
+    again = simulate(servo, sc.world(), sc.q_start, 4.0)  # (simulate resets the servo)
+    fresh = simulate(classic_servo(sc, solver=solver), sc.world(), sc.q_start, 4.0)
+    assert np.count_nonzero(np.abs(first.qdot).max(axis=1) > 0) > 30  # (it did move)
+    np.testing.assert_array_equal(again.qdot, fresh.qdot)
+    np.testing.assert_array_equal(first.qdot, fresh.qdot)
+
+
 def test_simulate_directly_with_another_solver(ur5: Arm, camera: Camera) -> None:
     """The same loop through armservo.simulation.simulate, with the daqp backend."""
     sc = make_scenario(ur5, seed=3, camera=camera)
@@ -191,6 +205,62 @@ def test_unknown_solver_raises(scene: Scenario) -> None:
 def test_bad_numbers_raise(scene: Scenario, kw: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         classic_servo(scene, **kw)
+
+
+@pytest.mark.parametrize("name", ["damping", "posture_weight", "posture_gain", "position_margin"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -0.1])
+def test_non_finite_or_negative_weights_and_margin_raise_naming_them(
+        scene: Scenario, name: str, value: float) -> None:
+    """A NaN margin made every bound NaN and the command NaN (reported "ok"); a negative one
+    let the arm past its limits; a NaN weight failed every QP: each is refused at once."""
+    with pytest.raises(ValueError, match=name):
+        classic_servo(scene, **{name: value})
+
+
+@pytest.mark.parametrize(("kw", "error", "name"), [
+    ({"damping": "abc"}, TypeError, "damping"),
+    ({"velocity_scale": 0.0}, ValueError, "velocity_scale"),
+    ({"velocity_scale": -1.0}, ValueError, "velocity_scale"),
+    ({"velocity_scale": 1.5}, ValueError, "velocity_scale"),
+    ({"velocity_scale": math.nan}, ValueError, "velocity_scale"),
+    ({"observe_frames": "x"}, TypeError, "observe_frames"),
+    ({"observe_frames": 0}, ValueError, "observe_frames"),
+    ({"observe_frames": 2.5}, TypeError, "observe_frames"),
+    ({"move_frames": -3}, ValueError, "move_frames"),
+    ({"min_markers": 5}, ValueError, "min_markers"),
+    ({"min_markers": 0}, ValueError, "min_markers"),
+])
+def test_bad_options_raise_naming_them(scene: Scenario, kw: dict[str, object], error: type,
+                                       name: str) -> None:
+    with pytest.raises(error, match=name):
+        classic_servo(scene, **kw)
+
+
+def test_a_law_must_be_a_name_or_an_error_law(scene: Scenario) -> None:
+    with pytest.raises(TypeError, match="law must be a law name or an ErrorLaw"):
+        VisualServo(scene.arm, scene.camera, scene.desired_pixels, law=["classic"])  # type: ignore[arg-type]
+
+
+def test_options_with_a_built_law_raise_instead_of_being_dropped(scene: Scenario) -> None:
+    """Options meant for the law's constructor cannot reach a law already built: they used
+    to be ignored without a word."""
+    with pytest.raises(TypeError, match=r"law options \(grid\) .*\(PhaseLaw\)"):
+        VisualServo(scene.arm, scene.camera, scene.desired_pixels, law=armservo.laws.PhaseLaw(),
+                    grid=5)
+    with pytest.raises(TypeError, match="min_markers"):
+        armservo.make_law(armservo.laws.ClassicLaw(), min_markers=4)
+
+
+@pytest.mark.parametrize(("law", "kw", "error"), [
+    ("phase", {"grid": 0}, ValueError), ("phase", {"grid": -3}, ValueError),
+    ("phase", {"grid": 7.5}, TypeError), ("phase", {"min_markers": 5}, ValueError),
+    ("on_ellipse", {"min_markers": 5}, ValueError)])
+def test_trace_law_options_out_of_range_raise_at_construction(
+        scene: Scenario, law: str, kw: dict[str, object], error: type) -> None:
+    """``grid=0`` used to be accepted and to raise ZeroDivisionError at the first fit, 144
+    ticks in; ``min_markers`` over the marker count held the arm forever."""
+    with pytest.raises(error, match=next(iter(kw))):
+        VisualServo(scene.arm, scene.camera, scene.desired_pixels, law=law, **kw)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -58,6 +58,21 @@ def test_a_move_lasts_one_over_the_gain_by_default(panda: Arm, gain: float, fram
     assert "observing" in log.status
 
 
+def test_observing_ticks_report_no_task_not_the_last_moves(panda: Arm) -> None:
+    """After a move the servo observes at rest with no task of its own: its ticks report none
+    (no error, no features, an unknown image error), not the spent move's, which they used
+    to repeat until the next move."""
+    log = run(near_scenario(panda), duration=12.0)
+    first, n = moves(log)[0]
+    after = [out for out in log.outputs[first + n:] if out.status == "observing"]
+    assert len(after) > 30 and all(out.status == "observing" for out in log.outputs[first + n:
+                                                                                     first + n + 5])
+    for out in after:
+        assert out.law_status == "not_run" and out.error.size == 0
+        assert np.isnan(out.image_error_px) and np.isnan(out.features_px).all()
+        assert np.all(np.isfinite(out.qdot))
+
+
 def test_an_explicit_move_length_is_kept(panda: Arm) -> None:
     log = run(near_scenario(panda), move_frames=7)
     assert {n for _, n in moves(log)[:-1]} == {7}

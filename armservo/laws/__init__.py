@@ -35,13 +35,20 @@ def keeps_traces(name: str) -> bool:
 
 
 def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
-    """Law by name (or pass an :class:`ErrorLaw` through).
+    """Law by name, built with ``options`` (or an :class:`ErrorLaw` passed through as it is).
 
     Raises:
         ValueError: unknown name (the message lists the known ones).
+        TypeError: ``name`` neither a string nor an :class:`ErrorLaw`, or options given with an
+            :class:`ErrorLaw` (already built: they would be ignored).
     """
     if isinstance(name, ErrorLaw):
+        if options:
+            raise TypeError(f"law options ({', '.join(sorted(options))}) were given with a law "
+                            f"already built ({type(name).__name__}); pass them to its constructor")
         return name
+    if not isinstance(name, str):
+        raise TypeError(f"law must be a law name or an ErrorLaw, got {type(name).__name__}")
     if name not in LAWS:
         raise ValueError(f"unknown law {name!r}; known laws: {', '.join(sorted(LAWS))}")
     return LAWS[name](**options)

@@ -21,7 +21,8 @@ class LawStatus(str, enum.Enum):
     """Whether a law could produce a task this tick, and if not, why."""
 
     OK = "ok"
-    #: The law did not run this frame (bad timestamp or joints).
+    #: The law computed no task this frame: a bad timestamp or joints, or stop-and-go observing
+    #: at rest (``ServoStatus.OBSERVING``) before its traces are due.
     NOT_RUN = "not_run"
     TOO_FEW_MARKERS = "too_few_markers"
     WAITING_FOR_TRACES = "waiting_for_traces"

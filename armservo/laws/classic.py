@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from armservo._validate import count
 from armservo.interaction import point_interaction
 from armservo.laws.base import ErrorLaw, LawInput, LawOutput, LawStatus, inactive
 
@@ -27,7 +28,8 @@ class ClassicLaw(ErrorLaw):
     """Classic point IBVS over the markers visible in the current frame.
 
     Args:
-        min_markers: fewer visible markers than this -> no task (3 points fix 6 DoF).
+        min_markers: fewer visible markers than this -> no task (3 points fix 6 DoF); at most
+            the number of markers (ValueError at ``setup`` otherwise).
         interaction: ``"current"`` (L at s(t), Ẑ), ``"desired"`` (L at s*, Ẑ) or ``"mean"``.
     """
 
@@ -36,10 +38,13 @@ class ClassicLaw(ErrorLaw):
     def __init__(self, min_markers: int = 3, interaction: str = "current") -> None:
         if interaction not in INTERACTIONS:
             raise ValueError(f"interaction must be one of {INTERACTIONS}, got {interaction!r}")
-        if int(min_markers) < 1:
-            raise ValueError("min_markers must be >= 1")
-        self.min_markers = int(min_markers)
+        self.min_markers = count(min_markers, "min_markers")
         self.interaction = interaction
+
+    def setup(self, k: int, fps: float) -> None:
+        if self.min_markers > k:
+            raise ValueError(f"min_markers ({self.min_markers}) exceeds the {k} markers: the law "
+                             "would never have a task")
 
     def compute(self, inp: LawInput) -> LawOutput:
         seen = np.all(np.isfinite(inp.xy), axis=1)

@@ -24,7 +24,7 @@ import numba
 import numpy as np
 
 from armservo._linalg import gram, smallest_eigenvector
-from armservo._validate import check_shape
+from armservo._validate import check_shape, count
 from armservo.fits import AnyModel, as_params, point_at, trajectory_points
 from armservo.interaction import point_rows
 from armservo.laws.base import LawInput, LawOutput, LawStatus
@@ -206,7 +206,7 @@ class PhaseLaw(TrajectoryLaw):
 
     def __init__(self, grid: int = 72, **trace_options: Any) -> None:
         super().__init__(**trace_options)
-        self.grid = int(grid)
+        self.grid = count(grid, "grid")
         self._tau: float | None = None
 
     def reset(self) -> None:
