@@ -76,6 +76,15 @@ _OUTLIER_FACTOR = 5.0
 _OUTLIER_FLOOR = 0.005
 
 
+def _rephased(phase: float, old: TrajectoryFit, new: TrajectoryFit) -> float:
+    """The phase [rad] of fit ``new`` at which the body is where it is at ``phase`` of fit
+    ``old``: each fit's phase is ``ω (t - t_ref)``, so both mean the time ``t* = t_ref,old +
+    phase / ω_old`` (``phase`` itself if ``old`` has no rate)."""
+    if not old.omega > 0:
+        return phase
+    return (new.omega * (old.t_ref + phase / old.omega - new.t_ref)) % (2.0 * math.pi)
+
+
 def _outliers(residual: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """The valid markers (k,) whose residual [normalised] marks their fit as wrong (see
     :data:`_OUTLIER_FACTOR`); none with fewer than :data:`_BODY_MARKERS` valid markers."""
@@ -860,6 +869,7 @@ class TraceEstimator:
         new window must again span ``min_revolutions`` before ω is trusted."""
         self.buffer.clear()
         self._fit_prev = None
+        self._ref_phase = None  # (a phase of the fit just forgotten)
         self._carried = None
         self._sums = None
         self._pushes = 0
@@ -876,7 +886,9 @@ class TraceEstimator:
 
     def set_reference_phase(self, phase: float | None) -> None:
         """Phase [rad] of the last fit at which the markers' depth is the estimate Ẑ (the phase
-        law's τ*: the desired view); None: Ẑ is the mean depth over each orbit."""
+        law's τ*: the desired view); None: Ẑ is the mean depth over each orbit. A refit, whose
+        phase origin is its newest frame, takes it over at the same orientation of the body
+        (:func:`_rephased`)."""
         self._ref_phase = phase
 
     def _depths(self, t: FloatArray, depth: float, markers: NDArray[np.intp] | None = None
@@ -1182,6 +1194,8 @@ class TraceEstimator:
         # Only a rate that gave trusted fits becomes the warm start and sizes the window: a
         # rate from a short, early window must not lock the estimator onto its own window.
         self._omega = omega
+        if self._ref_phase is not None and self._fit_prev is not None:
+            self._ref_phase = _rephased(self._ref_phase, self._fit_prev[0], fit)
         self._fit_prev = fit, camera_pose.copy(), valid
         if self.carry:
             kept = TraceEstimate(TraceStatus.OK, fit, omega, valid, len(t), span, refitted=False)

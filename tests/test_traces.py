@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -305,6 +306,46 @@ def test_a_fit_carried_back_to_its_own_camera_is_unchanged_whatever_the_depth() 
     for depth, ref in ((0.2, None), (1.5, 2.0)):
         H = orbits_mod.orbits_in_camera(orbits_mod.world_orbits(fit, pose, depth, ref), pose)
         np.testing.assert_allclose(H, fit.params, atol=1e-12)
+
+
+def test_a_refit_pins_the_depth_at_the_reference_orientation_of_the_body() -> None:
+    """The phase law sets τ* on each estimate's fit, whose phase origin a refit moves to its
+    newest frame: the carried orbits of each refit must have the depth Ẑ at the body's
+    reference orientation (here the one at t* = 3 s), not at τ* read in the new fit's phases,
+    which at 2 rad/s is 0.4 rad later (the orbits' depth there was off by up to 4.4 %)."""
+    rate, Zhat, t_star = 2.0, 0.5, 3.0
+    t = np.arange(0, 12.0, 1 / FPS)
+    pts = circle_points(t, rate, tilt=1.0)
+    est = TraceEstimator(3, FPS, depth_search=False)
+    cam = pin.SE3.Identity()
+    worst, checked = 0.0, 0
+    for i, ti in enumerate(t):
+        e = est.push_and_estimate(ti, project(pts[i], cam), cam, Zhat)
+        if e.status is not TraceStatus.OK:
+            continue
+        assert e.fit is not None
+        if e.refitted and est._carried is not None and ti > 6.0:
+            phase = e.fit.omega * (t_star - e.fit.t_ref)
+            X = est._carried.orbits @ np.array([math.cos(phase), math.sin(phase), 1.0])
+            worst, checked = max(worst, float(np.max(np.abs(X[:, 2] / Zhat - 1.0)))), checked + 1
+        est.set_reference_phase(e.fit.omega * (t_star - e.fit.t_ref))  # (as the phase law)
+    assert checked >= 20
+    assert worst < 1e-6, f"carried orbits' depth at the reference {100 * worst:.2f} % off Ẑ"
+
+
+@pytest.mark.parametrize(("old", "new", "phase", "expected"), [
+    ((1.0, 2.0), (1.0, 2.2), 0.5, 0.3),  # t* = 2.5 s
+    ((2.0, 5.0), (1.9, 5.2), 6.0, 1.9 * 2.8),  # t* = 8 s, the rate refined
+    ((1.0, 0.0), (1.0, 1.0), 0.5, 2 * math.pi - 0.5),  # t* = 0.5 s, before the new origin
+    ((0.0, 1.0), (1.0, 1.2), 1.2, 1.2),  # no rate to tell the time by: kept
+])
+def test_rephasing_keeps_the_time_of_the_reference(old: tuple[float, float],
+                                                    new: tuple[float, float], phase: float,
+                                                    expected: float) -> None:
+    """(ω [rad/s], t_ref [s]) of the old and the new fit: the new phase means the same time."""
+    got = traces_mod._rephased(phase, SimpleNamespace(omega=old[0], t_ref=old[1]),  # type: ignore[arg-type]
+                               SimpleNamespace(omega=new[0], t_ref=new[1]))  # type: ignore[arg-type]
+    assert math.isclose(got, expected, abs_tol=1e-12)
 
 
 def test_between_omega_updates_the_fit_is_carried_and_matches_a_refit() -> None:
