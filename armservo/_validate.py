@@ -78,9 +78,11 @@ def nonnegative(value: float, name: str) -> float:
 
 
 def count(value: int, name: str, minimum: int = 1) -> int:
-    """Return ``value`` as an int if it is a whole number >= ``minimum``, else raise (TypeError
-    for a non-integer, ValueError for too small) naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    """Return ``value`` as an int if it is a whole number (``30`` or ``30.0``) >= ``minimum``,
+    else raise (TypeError for anything else, ValueError for too small) naming ``name``."""
+    whole = isinstance(value, (int, np.integer)) or (
+        isinstance(value, (float, np.floating)) and float(value).is_integer())
+    if isinstance(value, bool) or not whole:
         raise TypeError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value!r}")

@@ -67,6 +67,7 @@ from armservo.laws import LAWS, keeps_traces
 from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
+from armservo.warmup import warm_up
 
 STAGES = ("kinematics", "carried_frame", "compensation", "omega_search", "trajectory_fit", "fold",
           "error_law", "qp_cost", "qp_solve")
@@ -382,7 +383,8 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
             alone (warmed up by the caller).
         idle_s: time [s] to sleep before each timed step and each pink tick, in both
             conditions, as a loop paced by its camera waits for the next frame (the stages'
-            replay is not paced). 0: none.
+            replay is not paced; in the loop, the approach's steps before its first timed one
+            too, which is known only once it ran). 0: none.
 
     Raises:
         RuntimeError: the replay's commands differ from the run's (hidden state in the servo).
@@ -418,11 +420,18 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         t = i * servo.dt
         px = world.observe(t, q)
         frames.append((t, q, px))
-        if start >= 0:
+        # (the approach's first timed tick is the first that acts, known only once it ran:
+        # every step before it is timed alike, and kept from there)
+        timed = start >= 0 or approach
+        if timed:
             _idle(idle_s)
-            t0 = time.perf_counter()
-            out = servo.step(t, q, px)
-            steps.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        out = servo.step(t, q, px)
+        elapsed = time.perf_counter() - t0
+        if start < 0 and approach and (out.status in _ACTING or i + 1 >= wait):
+            start = i if out.status in _ACTING else i + 1
+        if start >= 0 and i >= start:
+            steps.append(elapsed)
             commands.append(out.qdot)
             if pink is not None and (len(steps) % PINK_BLOCK == 0 or len(steps) == ticks):
                 done = len(pink.updates) - pink_from
@@ -431,19 +440,16 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
                 held = held + 1 if out.image_error_px < GOAL_PX else 0
                 if held >= hold_ticks:  # at the goal: the approach ended where this began
                     end = max(len(steps) - held, 1)
-        else:
-            out = servo.step(t, q, px)
-            if approach:
-                if out.status in _ACTING or i + 1 >= wait:
-                    start = i + 1
-            else:
-                held = held + 1 if out.image_error_px < GOAL_PX else 0
-                if i + 1 >= warmup and (held >= hold_ticks or i + 1 >= wait):
-                    start = i + 1
-                    goal_held = held >= hold_ticks
+        elif not approach:
+            held = held + 1 if out.image_error_px < GOAL_PX else 0
+            if i + 1 >= warmup and (held >= hold_ticks or i + 1 >= wait):
+                start = i + 1
+                goal_held = held >= hold_ticks
         q = sc.arm.integrate(q, out.qdot, servo.dt)
         i += 1
     del steps[end:], commands[end:], frames[start + end:]
+    if pink is not None:
+        pink.keep(pink_from + len(steps))  # (its blocks also ran through the held second)
 
     replay = make_servo()
     per_stage: dict[str, list[float]] = defaultdict(list)
@@ -614,6 +620,10 @@ class PinkReference:
             # later tick, which the first version timed as 0.02 ms "steps". A real arm stops
             # at its limit: so does this one.
             self._q = np.clip(q, self._model.lowerPositionLimit, self._model.upperPositionLimit)
+
+    def keep(self, n: int) -> None:
+        """Forget the records of every tick after the first ``n``."""
+        del self.updates[n:], self.solves[n:], self.failed[n:]
 
     def result(self, since: int = 0) -> PinkResult:
         """Statistics of the recorded ticks from index ``since`` on."""
@@ -827,9 +837,12 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
         pink_warmup: untimed ticks of each reference before its first case.
         idle_s: sleep [s] before each timed tick of both sides (see :func:`run_case`).
 
-    Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do.
+    Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do. The
+    servo's kernels are loaded first (:func:`armservo.warmup.warm_up`, 1-3 s once cached):
+    without it the first case's first ticks carried the loading, 30-100 ms each.
     """
     notes = list(skipped)
+    warm_up()
     references: dict[tuple[str, str], tuple[PinkReference, PinkReference]] = {}
     if pink:
         try:

@@ -19,12 +19,10 @@ from typing import Any
 import numpy as np
 
 from armservo._blas import single_threaded_blas
+from armservo.compare import AXES
 from armservo.laws import LAWS
 from armservo.robots import available_robots, load_robot_config
 from armservo.servo import ServoOutput
-
-AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0),
-        "oblique": (1.0 / math.sqrt(3), 1.0 / math.sqrt(3), 1.0 / math.sqrt(3))}
 
 
 class UsageError(Exception):
@@ -154,8 +152,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         solvers, skipped = split_solvers(args.solvers or DEFAULT_SOLVERS)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    if any(m < 3 for m in args.markers) or any(w <= 0 for w in args.windows):
-        raise UsageError("--markers must be >= 3 and --windows > 0")
+    if any(m < 3 for m in args.markers) or not all(0 < w < math.inf for w in args.windows):
+        raise UsageError("--markers must be >= 3 and --windows finite and > 0")
     if args.ticks < 1:
         raise UsageError(f"--ticks must be >= 1, got {args.ticks}")
     if not 0.0 <= args.idle < math.inf:
@@ -170,6 +168,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if not solvers:
         raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
+        if args.json.is_dir():
+            raise UsageError(f"--json {args.json} is a directory; give a file name")
         try:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.touch()
@@ -299,7 +299,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print only the summary")
     p.set_defaults(func=_cmd_run)
 
-    from armservo.compare import AXES as COMPARE_AXES
     from armservo.compare import DEFAULT_LAWS, MODES
 
     p = sub.add_parser(
@@ -309,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "speeds over the last revolution. --out DIR also writes comparison.png, "
                     "comparison.md and comparison.json.")
     p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
-    p.add_argument("--axis", default="z", choices=list(COMPARE_AXES),
+    p.add_argument("--axis", default="z", choices=list(AXES),
                    help="spin axis in the desired camera frame")
     p.add_argument("--rate", type=_nonneg, default=0.5, help="spin rate [rad/s]")
     p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
@@ -367,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "OUT/summary.json and OUT/sweep.png.")
     p.add_argument("--robots", type=_csv(str), default=sw.DEFAULT_ROBOTS, help="comma-separated robots")
     p.add_argument("--axes", type=_csv(str), default=sw.DEFAULT_AXES,
-                   help=f"comma-separated spin axes ({', '.join(COMPARE_AXES)})")
+                   help=f"comma-separated spin axes ({', '.join(AXES)})")
     p.add_argument("--rates", type=_csv(float), default=sw.DEFAULT_RATES,
                    help="comma-separated spin rates [rad/s], in [0, 2]")
     p.add_argument("--noise", type=_csv(float), default=sw.DEFAULT_NOISES,

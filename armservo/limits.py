@@ -77,8 +77,8 @@ class JointLimits:
         position_gain: float = 0.5,
         velocity_scale: float = 1.0,
     ) -> None:
-        scale, gain = positive(velocity_scale, "velocity_scale"), positive(position_gain,
-                                                                           "position_gain")
+        scale = positive(velocity_scale, "velocity_scale")
+        gain = positive(position_gain, "position_gain")
         if scale > 1:
             raise ValueError(f"velocity_scale must be in (0, 1], got {velocity_scale!r}")
         if gain > 1:

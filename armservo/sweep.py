@@ -19,6 +19,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import signal
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -67,7 +68,10 @@ MOVING_SPEED = 0.02
 REASONS = ("no_start", "error", "unsafe", "qp_failed", "lost_target", "no_task", "late",
            "moving", "stalled")
 #: Version of what a record means (run and classification); records of another are run again.
-RECORD_VERSION = 1
+#: 2: the pixel noise draws from a stream of its own (:func:`noise_seed`).
+RECORD_VERSION = 2
+#: The most conditions a grid may hold (it is built in memory before a sample is drawn).
+MAX_GRID = 1_000_000
 #: The default factors (also the command's defaults).
 DEFAULT_ROBOTS = ("panda", "ur5")
 DEFAULT_AXES = ("x", "y", "z", "oblique")
@@ -196,6 +200,14 @@ class SweepPlan:
             raise ValueError(f"markers must not repeat, got {list(self.markers)}")
         if isinstance(self.seeds, bool) or not (isinstance(self.seeds, int) and self.seeds >= 1):
             raise ValueError(f"seeds must be an integer >= 1, got {self.seeds!r}")
+        size = self.seeds * math.prod(len(f) for f in (self.robots, self.axes, self.rates,
+                                                      self.noises, self.offsets, self.markers))
+        if size > MAX_GRID:
+            raise ValueError(f"the grid would hold {size:,} conditions, more than {MAX_GRID:,}: "
+                             "fewer seeds or factor values")
+        if isinstance(self.sample_seed, bool) or not (
+                isinstance(self.sample_seed, int) and self.sample_seed >= 0):
+            raise ValueError(f"sample_seed must be an integer >= 0, got {self.sample_seed!r}")
         if self.samples is not None and (isinstance(self.samples, bool) or not (
                 isinstance(self.samples, int) and self.samples >= 1)):
             raise ValueError(f"samples must be an integer >= 1, got {self.samples!r}")
@@ -371,6 +383,38 @@ def classify(m: Metrics, log: SimulationLog, duration: float) -> tuple[bool, str
     return False, "stalled"
 
 
+def noise_seed(seed: int) -> int:
+    """The seed of a condition's pixel noise: a stream of its own, drawn from ``seed`` (the
+    start pose's seed). With ``seed`` itself the first frames' noise repeated the start pose's
+    draws."""
+    return int(np.random.SeedSequence((seed, 1)).generate_state(1)[0])
+
+
+def _worker_init() -> None:
+    """A sweep worker: one BLAS thread, and Ctrl-C left to the parent (which stops the
+    workers), so that a run is never cut into a half-written record."""
+    single_threaded_blas()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(pool: ProcessPoolExecutor, pending: set[Future[RunRecord]],
+          record: Callable[[RunRecord], None]) -> None:
+    """Stop a sweep's workers at once: the runs that ended are recorded (a resume then has only
+    the others to run), the queue is dropped, the runs under way are killed."""
+    for f in pending:
+        if f.done() and not f.cancelled() and f.exception() is None:
+            try:
+                record(f.result())
+            except OSError:  # (the disk that ended the sweep)
+                break
+    # (no public way to end a pool's runs under way: its processes, as the executor keeps them
+    # until it shuts down)
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+
+
 def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
     """Worker: build the condition's scenario and run one law in one mode."""
     t0 = time.perf_counter()
@@ -383,7 +427,8 @@ def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
         return RunRecord(cond, law, mode, duration, False, "no_start",
                          wall_s=time.perf_counter() - t0)
     try:
-        log, m = sc.run(duration, noise_px=cond.noise, seed=cond.seed, law=law, mode=mode)
+        log, m = sc.run(duration, noise_px=cond.noise, seed=noise_seed(cond.seed), law=law,
+                        mode=mode)
     except Exception as exc:  # a bug must not end a long sweep: record it, report it
         return RunRecord(cond, law, mode, duration, False, "error",
                          detail=f"{type(exc).__name__}: {exc}"[:500],
@@ -641,7 +686,7 @@ def run_sweep(
     todo = [(c, law, mode, plan.duration_for(c.rate)) for (c, law, mode), k in
             zip(plan_runs, keys, strict=True)
             if k not in done or done[k].duration != plan.duration_for(c.rate)
-            or done[k].version != RECORD_VERSION]
+            or done[k].version != RECORD_VERSION or done[k].condition != c]
     # the slowest runs (low rates, long durations) first: keeps both workers busy to the end
     todo.sort(key=lambda a: -a[3])
     n_done = len(plan_runs) - len(todo)
@@ -663,15 +708,15 @@ def run_sweep(
                 record(run_one(*a))
         else:
             with ProcessPoolExecutor(max_workers=int(workers), mp_context=mp_context(),
-                                     initializer=single_threaded_blas) as pool:
+                                     initializer=_worker_init) as pool:
                 pending: set[Future[RunRecord]] = {pool.submit(run_one, *a) for a in todo}
                 try:
                     while pending:
                         finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                         for f in finished:
                             record(f.result())
-                except BaseException:  # Ctrl-C, a full disk: do not run the queue first
-                    pool.shutdown(wait=False, cancel_futures=True)
+                except BaseException:  # Ctrl-C, a full disk: keep what ended, wait for nothing
+                    _stop(pool, pending, record)
                     raise
 
     summary = summarise(plan, [done[k] for k in keys])

@@ -33,6 +33,9 @@ from armservo.bench import (
     split_solvers,
 )
 from armservo.qp import INTERIOR
+from armservo.scenario import make_scenario
+from armservo.servo import ServoStatus
+from armservo.target import grid_target
 
 
 def _no_pink(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -70,6 +73,35 @@ def test_run_case_reports_every_stage() -> None:
     table = format_table([res])
     assert "| panda | phase | 5 " in table.replace("  ", " ").replace("  ", " ")
     assert "step median" in table and "QP failed" in table and "| alone |" in table
+
+
+def test_the_approach_is_timed_from_the_first_tick_that_acts() -> None:
+    """The first tick that acts on trusted traces (a refit, milliseconds) is the approach's
+    first timed tick: the timing used to start one tick later. The same servo stepped on its
+    own acts first at the tick the case starts at."""
+    case = BenchCase("panda", markers=4, regime="approach")
+    res = run_case(case, ticks=5)
+    sc = make_scenario("panda", target=grid_target(4), rate=1.0, standoff=0.4, seed=1,
+                       offset_m=(0.15, 0.25), offset_deg=(20, 45))
+    servo = sc.servo(law="phase", solver="osqp", window_revolutions=1.0, carry=True)
+    world, q, i = sc.world(noise_px=0.5, seed=0), sc.q_start.copy(), 0
+    while True:
+        out = servo.step(i * servo.dt, q, world.observe(i * servo.dt, q))
+        if out.status in (ServoStatus.OK, ServoStatus.STILL_TARGET):
+            break
+        q, i = sc.arm.integrate(q, out.qdot, servo.dt), i + 1
+    assert res.start_s == pytest.approx(i * servo.dt)
+
+
+def test_pink_times_as_many_ticks_as_an_approach_keeps() -> None:
+    """An approach ends before its held second, which is stepped but not timed: pink's blocks,
+    which ran through that second too, keep as many ticks as ours (100 against 80 before)."""
+    pytest.importorskip("pink")
+    report = run_bench([BenchCase("panda", markers=4, regime="approach")], ticks=300,
+                       pink_warmup=3)
+    [res] = report.results
+    assert res.ticks < 300 and res.pink is not None and res.pink_alone is not None
+    assert res.pink.ticks == res.pink_alone.ticks == res.ticks
 
 
 def test_stages_come_from_a_replay_that_must_match_the_run(monkeypatch: pytest.MonkeyPatch
@@ -383,8 +415,11 @@ def test_run_bench_report_is_json_ready(monkeypatch: pytest.MonkeyPatch) -> None
 @pytest.mark.parametrize("argv", [["--robots", "nope"], ["--solvers", "nosuch"], ["--markers", "2"],
                                   ["--markers", "x"], ["--ticks", "0"], ["--regimes", "cruise"],
                                   ["--laws", "phase,nope"], ["--idle", "-1"], ["--idle", "nan"],
-                                  ["--idle", "inf"], ["--idle", "soon"]])
+                                  ["--idle", "inf"], ["--idle", "soon"], ["--windows", "nan"],
+                                  ["--windows", "inf"], ["--windows", "0"], ["--json", "DIR"]])
 def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    if argv == ["--json", "DIR"]:
+        argv = ["--json", str(Path(__file__).parent)]
     try:
         rc = cli.main(["bench", *argv])
     except SystemExit as exc:  # argparse's own errors
@@ -397,8 +432,9 @@ def test_cli_bench_bad_options_exit_2(argv: list[str], capsys: pytest.CaptureFix
 def test_idle_sleeps_before_every_timed_tick_of_both_sides(monkeypatch: pytest.MonkeyPatch
                                                            ) -> None:
     """``--idle``: one sleep of that length before each timed step of ours (in the loop and
-    alone, not in the stages' replay) and each pink tick of both conditions; said in the
-    report and its JSON."""
+    alone, not in the stages' replay) and each pink tick of both conditions, and in the loop
+    before each step that led to the approach (its first timed tick is known only once it
+    ran); said in the report and its JSON."""
     pytest.importorskip("pink")
     sleeps: list[float] = []
     monkeypatch.setattr(bench_mod.time, "sleep", sleeps.append)
@@ -406,7 +442,8 @@ def test_idle_sleeps_before_every_timed_tick_of_both_sides(monkeypatch: pytest.M
                        idle_s=0.004)
     [res] = report.results
     assert res.ticks == 7 and res.pink is not None and res.pink_alone is not None
-    assert sleeps == [0.004] * (4 * 7)  # ours and pink's, in the loop and alone
+    before = round(res.start_s * 30.0)  # (the untimed steps before the first that acts)
+    assert before > 0 and sleeps == [0.004] * (before + 4 * 7)  # ours and pink's, both ways
     assert report.as_dict()["idle_s"] == 0.004
     assert "alone columns without one; every tick of both after 4 ms of sleep" in \
         format_report(report)

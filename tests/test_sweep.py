@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import time
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import armservo.sweep as sweep_mod
+from armservo._io import mp_context
 from armservo.cli import main
 from armservo.compare import AXES
 from armservo.metrics import Metrics
@@ -25,6 +31,7 @@ from armservo.sweep import (
     SweepSummary,
     classify,
     load_records,
+    noise_seed,
     run_key,
     run_one,
     run_sweep,
@@ -249,6 +256,9 @@ def test_balanced_draw_takes_distinct_grid_conditions_with_counts_within_one(
     ({"markers": ()}, "markers must be a non-empty sequence"),
     ({"markers": (16, 16)}, "markers must not repeat"),
     ({"draw": "latin"}, "unknown draw 'latin'; draws: balanced, random"),
+    ({"sample_seed": -1}, "sample_seed must be an integer >= 0, got -1"),
+    ({"sample_seed": 1.5}, "sample_seed must be an integer >= 0"),
+    ({"seeds": 10**7}, "the grid would hold 1,920,000,000 conditions, more than 1,000,000"),
 ])
 def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) -> None:
     with pytest.raises(ValueError) as exc:
@@ -259,7 +269,7 @@ def test_bad_plans_raise_naming_the_problem(kw: dict[str, Any], message: str) ->
 @pytest.mark.parametrize("argv", [
     ["--rates", "3"], ["--robots", "nao"], ["--laws", "pid"], ["--modes", "x"], ["--seeds", "0"],
     ["--noise", "a"], ["--workers", "0"], ["--duration", "-2"], ["--markers", "1"],
-    ["--markers", "4.5"], ["--draw", "latin"],
+    ["--markers", "4.5"], ["--draw", "latin"], ["--sample-seed", "-1"], ["--seeds", "10000000"],
 ])
 def test_cli_bad_options_exit_2(argv: list[str], tmp_path: Path,
                                 capsys: pytest.CaptureFixture[str]) -> None:
@@ -295,6 +305,51 @@ def test_resume_reruns_records_of_another_duration_or_version(subset: SweepSumma
     seen: list[str] = []
     run_sweep(SUBSET, tmp_path, workers=1, plot=False, progress=lambda d, t, r: seen.append(r.key))
     assert sorted(seen) == sorted([first["key"], second["key"]])
+
+
+def test_resume_reruns_a_record_whose_key_names_another_condition(subset: SweepSummary,
+                                                                  tmp_path: Path) -> None:
+    """Keys print rates and noises to 6 digits: a record of 0.1234561 rad/s must not stand for
+    a run at 0.1234564 (it used to be reported as that run's)."""
+    lines = subset.files["runs"].read_text().splitlines()
+    first = json.loads(lines[0])
+    first["condition"]["rate"] = first["condition"]["rate"] + 1e-9  # (the same key)
+    (tmp_path / "runs.jsonl").write_text("\n".join([json.dumps(first), *lines[1:]]) + "\n")
+    seen: list[str] = []
+    run_sweep(SUBSET, tmp_path, workers=1, plot=False, progress=lambda d, t, r: seen.append(r.key))
+    assert seen == [first["key"]]
+
+
+def test_the_pixel_noise_draws_from_a_stream_of_its_own() -> None:
+    """The start pose draws from the condition's seed; the noise, drawn from the same seed,
+    repeated those draws in the first frames (seed 7: the start axis' three normals were the
+    first frame's noise)."""
+    seeds = range(1, 101)
+    assert len({noise_seed(s) for s in seeds} | set(seeds)) == 200
+    assert noise_seed(7) == noise_seed(7)
+    start = np.random.default_rng(7).normal(size=3)
+    assert not np.any(np.isclose(np.random.default_rng(noise_seed(7)).normal(size=3), start))
+
+
+def test_an_interrupted_sweep_keeps_the_runs_that_ended_and_waits_for_none() -> None:
+    """On Ctrl-C (the workers ignore it: the parent stops them) the runs that ended are
+    recorded, the queue is dropped and a run under way is killed, not waited for (a sweep took
+    17 s to stop and lost its finished runs)."""
+    recorded: list[object] = []
+    with ProcessPoolExecutor(2, mp_context=mp_context(), initializer=sweep_mod._worker_init) as pool:
+        assert pool.submit(signal.getsignal, signal.SIGINT).result() == signal.SIG_IGN
+        ended = pool.submit(abs, -3)
+        wait([ended])
+        later = [pool.submit(time.sleep, 60) for _ in range(6)]  # (under way, then queued)
+        workers = list(pool._processes.values())  # type: ignore[attr-defined]
+        t0 = time.perf_counter()
+        sweep_mod._stop(pool, {ended, *later}, recorded.append)  # type: ignore[arg-type]
+    for w in workers:
+        w.join(10.0)
+    assert time.perf_counter() - t0 < 15 and recorded == [3]
+    assert not any(w.is_alive() for w in workers)
+    assert not any(f.done() and not f.cancelled() and f.exception() is None
+                   for f in later)  # (none ran to its end)
 
 
 def test_an_error_run_is_recorded_and_summarised(monkeypatch: pytest.MonkeyPatch) -> None:
