@@ -2,8 +2,10 @@
 
 Commands: ``robots`` (list the configured robots), ``run`` (one headless closed-loop run and its
 metrics), ``demo`` (the closed loop live in meshcat, see :mod:`armservo.demo`), ``compare`` (the
-laws side by side, see :mod:`armservo.compare`). Bad options print
-one clear line and exit with status 2; Ctrl-C exits with status 130.
+laws side by side, see :mod:`armservo.compare`), ``bench`` (the step's latency against pink,
+:mod:`armservo.bench`), ``sweep`` (the Monte-Carlo sweep, :mod:`armservo.sweep`), ``warm-up``
+(compile the kernels). Bad options print one clear line and exit with status 2; Ctrl-C exits
+with status 130.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from armservo._blas import single_threaded_blas
-from armservo.compare import AXES
+from armservo.compare import AXES, OFFSET_DEG, OFFSET_M
 from armservo.laws import LAWS
 from armservo.robots import available_robots, load_robot_config
 from armservo.servo import ServoOutput
@@ -44,17 +46,49 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The longest simulated time a command takes [s]: a day, 2.6 million frames at 30 fps.
+MAX_DURATION_S = 86400.0
+#: The shortest: one frame at the commands' 30 fps [s].
+MIN_DURATION_S = 1.0 / 30.0
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
 def _nonneg(text: str) -> float:
-    v = float(text)
+    v = _number(text)
     if not math.isfinite(v) or v < 0:
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
     return v
 
 
 def _positive(text: str) -> float:
-    v = float(text)
+    v = _number(text)
     if not math.isfinite(v) or v <= 0:
         raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return v
+
+
+def _duration(text: str) -> float:
+    v = _number(text)
+    if not MIN_DURATION_S <= v <= MAX_DURATION_S:  # (NaN fails)
+        raise argparse.ArgumentTypeError(
+            f"must be a simulated time from one frame ({MIN_DURATION_S:.3f} s) to a day "
+            f"({MAX_DURATION_S:g} s), got {text}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text}")
     return v
 
 
@@ -66,9 +100,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.robot not in available_robots():
         raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
-    scenario = make_scenario(args.robot, target=satellite_mockup(), rate=args.rate,
-                             axis_camera=AXES[args.axis], standoff=args.standoff, seed=args.seed,
-                             offset_m=(0.15, 0.25), offset_deg=(20.0, 45.0))
+    try:
+        scenario = make_scenario(args.robot, target=satellite_mockup(), rate=args.rate,
+                                 axis_camera=AXES[args.axis], standoff=args.standoff,
+                                 seed=args.seed, offset_m=OFFSET_M, offset_deg=OFFSET_DEG)
+    except RuntimeError as exc:  # (no start pose from which the markers are seen, say)
+        raise UsageError(f"cannot build the {args.robot} scenario: {exc}") from None
     servo = scenario.servo(law=args.law, mode=args.mode)
     world = scenario.world(noise_px=args.noise, seed=args.seed)
     d, a = scenario.start_offset
@@ -230,8 +267,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s] (>= 0)")
     p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px] (>= 0)")
     p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
-    p.add_argument("--duration", type=_positive, default=60.0, help="simulated time [s]")
-    p.add_argument("--seed", type=int, default=0, help="random seed (start offset, noise)")
+    p.add_argument("--duration", type=_duration, default=60.0, help="simulated time [s]")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed (start offset, noise)")
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -312,9 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="spin axis in the desired camera frame")
     p.add_argument("--rate", type=_nonneg, default=0.5, help="spin rate [rad/s]")
     p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
-    p.add_argument("--duration", type=_positive, default=None,
+    p.add_argument("--duration", type=_duration, default=None,
                    help="simulated time [s] (default eight revolutions)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the start pose")
+    p.add_argument("--seed", type=_seed, default=1, help="seed of the start pose")
     p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS,
                    help=f"comma-separated laws (default {','.join(DEFAULT_LAWS)})")
     p.add_argument("--mode", default="continuous", choices=MODES, help="servo mode")
@@ -391,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="balanced (default): each value of each factor in as many of the drawn "
                         "conditions as the others; random: a plain draw (that of earlier "
                         "versions)")
-    p.add_argument("--duration", type=_positive, default=None,
+    p.add_argument("--duration", type=_duration, default=None,
                    help="simulated time per run [s] (default 5 revolutions, 30-180 s)")
     p.add_argument("--workers", type=int, default=2, help="worker processes")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("sweep-out"),

@@ -190,9 +190,14 @@ def _check_settings(robot: str, axis: str, rate: float, noise: float, duration: 
         raise ValueError(f"workers must be >= 1, got {workers}")
 
 
+#: The longest default run of the comparison [s] (eight revolutions at 0.1 rad/s take 503 s).
+MAX_DEFAULT_DURATION_S = 600.0
+
+
 def default_duration(rate: float) -> float:
-    """Eight target revolutions plus half a second [s] (30 s for a still target)."""
-    return 8 * 2 * math.pi / rate + 0.5 if rate > 0 else 30.0
+    """Eight target revolutions plus half a second [s], at most :data:`MAX_DEFAULT_DURATION_S`
+    (30 s for a still target)."""
+    return min(8 * 2 * math.pi / rate + 0.5, MAX_DEFAULT_DURATION_S) if rate > 0 else 30.0
 
 
 def compare_laws(

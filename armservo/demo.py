@@ -393,10 +393,16 @@ def run_demo(
                 say("--record / --plots not written (interrupted)")
         else:
             if cfg.record is not None and viewer is not None:
-                outputs["record"] = viewer.save_html(cfg.record)
-                say(f"replay: {outputs['record']} ({outputs['record'].stat().st_size / 1e6:.1f} MB)")
+                try:
+                    outputs["record"] = viewer.save_html(cfg.record)
+                    say(f"replay: {outputs['record']} "
+                        f"({outputs['record'].stat().st_size / 1e6:.1f} MB)")
+                except OSError as exc:  # (checked writable at the start; a disk can still fail)
+                    print(f"armservo: --record failed: {exc}", file=sys.stderr, flush=True)
+                    status = 1
             if plots is not None and cfg.plots is not None and log is not None:
-                status = max(status, _write_plots(plots, log, scenario, cfg.plots, outputs, say))
+                status = max(status, _write_plots(plots, log, scenario, cfg.plots, outputs, say,
+                                                  cfg.law))
     finally:
         if viewer is not None:
             viewer.close()
@@ -405,12 +411,13 @@ def run_demo(
 
 
 def _write_plots(plots: Any, log: SimulationLog, scenario: Scenario, folder: Path,
-                 outputs: dict[str, Path], say: Callable[[str], None]) -> int:
+                 outputs: dict[str, Path], say: Callable[[str], None], law: str) -> int:
     try:
         folder.mkdir(parents=True, exist_ok=True)
         outputs["errors"] = Path(plots.plot_errors_and_velocities(
-            log, folder / "errors.png", desired_px=scenario.desired_pixels))
-        outputs["image"] = Path(plots.plot_image_trajectories(log, scenario, folder / "image.png"))
+            log, folder / "errors.png", desired_px=scenario.desired_pixels, law=law))
+        outputs["image"] = Path(plots.plot_image_trajectories(log, scenario, folder / "image.png",
+                                                              law=law))
     except Exception as exc:  # another module's failure: report it, keep the run's results
         print(f"armservo: --plots failed: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         return 1

@@ -151,15 +151,10 @@ def _law_color(name: str, i: int) -> str:
 
 
 def _law_label(log: SimulationLog, law: str | None) -> str:
-    """' (<law> law)' for titles: the given name, else a guess from the outputs' diagnostics."""
-    if law is None:
-        for o in reversed(log.outputs):
-            if "tau" in o.info:
-                law = "phase"
-                break
-            if "ellipses" in o.info:
-                law = "ellipse"
-                break
+    """' (law: <law>)' for titles: the given name, else ``phase`` if the outputs carry its τ*
+    (the other laws' diagnostics do not tell them apart: no guess)."""
+    if law is None and any("tau" in o.info for o in reversed(log.outputs)):
+        law = "phase"
     return f" (law: {law})" if law else ""
 
 

@@ -55,8 +55,6 @@ from armservo.camera import Camera
 from armservo.target import RigidTarget
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
     from armservo.servo import ServoOutput
     from armservo.simulation import World
 

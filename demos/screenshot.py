@@ -15,8 +15,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
-
 from armservo.browser import CHROMIUM, DevToolsBrowser, chromium_available, read_png, scene_stats
 from armservo.demo import DemoConfig, DemoResult, run_demo
 
@@ -94,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
           f"satellite {stats['gold']:.3f}, {stats['colours']:.0f} colours")
     if result:
         print(result[0].timing.summary(True, 1 / 30))
-    return 0 if np.isfinite(stats["foreground"]) else 1
+    # (an empty or failed render is all background: the demo's scene fills about a fifth)
+    return 0 if stats["foreground"] > 0.05 else 1
 
 
 if __name__ == "__main__":

@@ -303,7 +303,7 @@ def a_file(tmp_path: Path) -> Path:
 
 
 @pytest.mark.parametrize("case", ["robot", "law", "rate", "noise", "record_under_file", "record_is_dir",
-                                  "plots_is_file", "zmq"])
+                                  "plots_is_file", "zmq", "seed", "short", "long", "word"])
 def test_bad_options_exit_2_with_one_line(case: str, a_file: Path, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     args = {
@@ -315,6 +315,10 @@ def test_bad_options_exit_2_with_one_line(case: str, a_file: Path, tmp_path: Pat
         "record_is_dir": ["--record", str(tmp_path)],
         "plots_is_file": ["--plots", str(a_file)],
         "zmq": ["--zmq-url", "tcp://127.0.0.1:5998"],
+        "seed": ["--seed", "-1"],  # (numpy's traceback before)
+        "short": ["--duration", "0.01"],  # (under one frame: nothing simulated)
+        "long": ["--duration", "1e308"],  # (an OverflowError counting its ticks)
+        "word": ["--rate", "abc"],  # ("invalid _nonneg value")
     }[case]
     t0 = time.time()
     rc, out, err = run_cli(["demo", "--fast", *args], capsys)
@@ -323,10 +327,23 @@ def test_bad_options_exit_2_with_one_line(case: str, a_file: Path, tmp_path: Pat
     assert len(lines) == 1 and lines[0].startswith("armservo"), err
     expected = {"robot": "nosuch", "law": "nosuch", "rate": "-0.5", "noise": "-1",
                 "record_under_file": "plain.txt", "record_is_dir": "folder", "plots_is_file": "plain.txt",
-                "zmq": "no meshcat server"}[case]
+                "zmq": "no meshcat server", "seed": "--seed", "short": "one frame",
+                "long": "a day", "word": "must be a number, got 'abc'"}[case]
     assert expected in lines[0], lines[0]
     assert "summary" not in out  # checked before any simulation
     assert time.time() - t0 < 15
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--seed", "-2"], "--seed"), (["--duration", "0.001"], "--duration"),
+    (["--duration", "1e308"], "--duration"), (["--standoff", "100"], "cannot build the panda scenario"),
+])
+def test_run_bad_options_exit_2_with_one_line(args: list[str], words: str,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = run_cli(["run", "--quiet", *args], capsys)
+    assert rc == 2, (out, err)
+    lines = err.splitlines()
+    assert len(lines) == 1 and words in lines[0], err
 
 
 def test_script_bad_option_exits_2_with_one_line(tmp_path: Path) -> None:
