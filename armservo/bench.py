@@ -422,8 +422,7 @@ def run_case(case: BenchCase, ticks: int = 300, rate: float | None = None,
         frames.append((t, q, px))
         # (the approach's first timed tick is the first that acts, known only once it ran:
         # every step before it is timed alike, and kept from there)
-        timed = start >= 0 or approach
-        if timed:
+        if start >= 0 or approach:
             _idle(idle_s)
         t0 = time.perf_counter()
         out = servo.step(t, q, px)
