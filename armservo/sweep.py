@@ -400,7 +400,8 @@ def _worker_init() -> None:
 def _stop(pool: ProcessPoolExecutor, pending: set[Future[RunRecord]],
           record: Callable[[RunRecord], None]) -> None:
     """Stop a sweep's workers at once: the runs that ended are recorded (a resume then has only
-    the others to run), the queue is dropped, the runs under way are killed."""
+    the others to run), the queue is dropped, the runs under way are killed (their results
+    would be discarded anyway)."""
     for f in pending:
         if f.done() and not f.cancelled() and f.exception() is None:
             try:
@@ -412,7 +413,9 @@ def _stop(pool: ProcessPoolExecutor, pending: set[Future[RunRecord]],
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
-        process.terminate()
+        # (SIGKILL: a forked worker inherits its parent's handlers, and one that turned
+        # SIGTERM into an exception left the worker running the next call)
+        process.kill()
 
 
 def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:

@@ -9,6 +9,7 @@ import time
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor, wait
 from dataclasses import replace
+from multiprocessing.connection import wait as mp_wait
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -341,13 +342,16 @@ def test_an_interrupted_sweep_keeps_the_runs_that_ended_and_waits_for_none() -> 
         ended = pool.submit(abs, -3)
         wait([ended])
         later = [pool.submit(time.sleep, 60) for _ in range(6)]  # (under way, then queued)
-        workers = list(pool._processes.values())  # type: ignore[attr-defined]
+        sentinels = [w.sentinel for w in pool._processes.values()]  # type: ignore[attr-defined]
         t0 = time.perf_counter()
         sweep_mod._stop(pool, {ended, *later}, recorded.append)  # type: ignore[arg-type]
-    for w in workers:
-        w.join(10.0)
-    assert time.perf_counter() - t0 < 15 and recorded == [3]
-    assert not any(w.is_alive() for w in workers)
+    # (each worker's sentinel is ready once it has exited, whoever reaps it; wait returns as
+    # soon as one is)
+    exited: set[object] = set()
+    while exited != set(sentinels) and time.perf_counter() - t0 < 10.0:
+        exited |= set(mp_wait([s for s in sentinels if s not in exited], timeout=1.0))
+    assert time.perf_counter() - t0 < 10.0 and recorded == [3]
+    assert exited == set(sentinels)
     assert not any(f.done() and not f.cancelled() and f.exception() is None
                    for f in later)  # (none ran to its end)
 
