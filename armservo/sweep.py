@@ -391,8 +391,8 @@ def noise_seed(seed: int) -> int:
 
 
 def _worker_init() -> None:
-    """A sweep worker: one BLAS thread, and Ctrl-C left to the parent (which stops the
-    workers), so that a run is never cut into a half-written record."""
+    """A sweep worker: one BLAS thread, and Ctrl-C left to the parent, which stops the workers
+    (a worker that caught it went on to the call queued next before it ended)."""
     single_threaded_blas()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -413,9 +413,7 @@ def _stop(pool: ProcessPoolExecutor, pending: set[Future[RunRecord]],
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
-        # (SIGKILL: a forked worker inherits its parent's handlers, and one that turned
-        # SIGTERM into an exception left the worker running the next call)
-        process.kill()
+        process.kill()  # (SIGKILL: nothing in a worker can catch or delay it)
 
 
 def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
