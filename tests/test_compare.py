@@ -82,6 +82,9 @@ def test_bad_settings_fail_before_running(tmp_path: Path) -> None:
     with pytest.raises(OSError, match="a_file"):
         compare_laws(duration=1.0, out_dir=blocker / "out")
     assert default_duration(0.5) == pytest.approx(32 * math.pi + 0.5)
+    # eight revolutions, at most 10 min (--rate 1e-300 ran for ever)
+    assert default_duration(0.1) == pytest.approx(160 * math.pi + 0.5)
+    assert default_duration(1e-300) == 600.0 and default_duration(0.0) == 30.0
 
 
 def test_in_process_matches_the_pool() -> None:

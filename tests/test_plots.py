@@ -6,6 +6,7 @@ The runs are short (the target spins at 1 rad/s, a revolution is 6.3 s) and shar
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -113,3 +114,12 @@ def test_bad_paths_are_named(logs: dict[str, SimulationLog], scenario: Scenario,
     with pytest.raises(ValueError, match="empty"):
         plots.plot_spin_axes({}, tmp_path / "a.png")
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_titles_name_the_law_given_and_guess_only_the_phase_law() -> None:
+    """on_ellipse and paper runs were both titled 'ellipse', a law that does not exist."""
+    ellipses = SimpleNamespace(outputs=[SimpleNamespace(info={"ellipses": []})])
+    phase = SimpleNamespace(outputs=[SimpleNamespace(info={"tau": 0.3})])
+    assert plots._law_label(ellipses, None) == ""  # type: ignore[arg-type]
+    assert plots._law_label(ellipses, "on_ellipse") == " (law: on_ellipse)"  # type: ignore[arg-type]
+    assert plots._law_label(phase, None) == " (law: phase)"  # type: ignore[arg-type]
