@@ -28,6 +28,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from numpy.typing import ArrayLike, NDArray
 
+from armservo.colors import marker_colors
 from armservo.fits import TrajectoryFit
 from armservo.metrics import CONVERGED_ROTATION, CONVERGED_TRANSLATION, pose_error_modulo_spin
 from armservo.simulation import SimulationLog
@@ -209,8 +210,9 @@ def plot_errors_and_velocities(log: SimulationLog, path: PathLike, *, desired_px
         if des.shape != feats.shape[1:]:
             raise ValueError(f"desired_px must have shape {feats.shape[1:]}, got {des.shape}")
         err = np.linalg.norm(feats - des, axis=2)
+        colors = marker_colors(err.shape[1])  # (the viewer's: marker i in one colour)
         for i in range(err.shape[1]):
-            ax.plot(t, _floor(err[:, i]), lw=0.9, color=f"C{i}", alpha=0.8, label=f"marker {i}")
+            ax.plot(t, _floor(err[:, i]), lw=0.9, color=colors[i], alpha=0.8, label=f"marker {i}")
     ax.plot(t, _floor(log.image_error_px), lw=1.6, color="k", label="RMS image error")
     ax.set_yscale("log")
     ax.set_ylabel("image error [px]")
@@ -317,13 +319,14 @@ def plot_image_trajectories(log: SimulationLog, scenario: Scenario, path: PathLi
     fig = _new_figure(12.0, 7.5, dpi)
     ax = fig.add_subplot(1, 1, 1)
     ax.add_patch(Rectangle((0, 0), cam.width, cam.height, fill=False, ec="0.3", lw=1.0))
+    colors = marker_colors(k)  # (the viewer's: marker i in one colour)
 
     for i in range(k):
         tr = log.pixels[:, i, :]
-        ax.plot(tr[:, 0], tr[:, 1], lw=0.6, color=f"C{i}", alpha=0.55)
+        ax.plot(tr[:, 0], tr[:, 1], lw=0.6, color=colors[i], alpha=0.55)
         seen = np.flatnonzero(np.all(np.isfinite(tr), axis=1))
         if seen.size:
-            ax.plot(*tr[seen[0]], "o", ms=7, mfc="white", mec=f"C{i}", mew=1.8)
+            ax.plot(*tr[seen[0]], "o", ms=7, mfc="white", mec=colors[i], mew=1.8)
 
     fit_idx = _pick(_fit_indices(log), int(n_fits))
     styles = [":", "--", "-.", "-"]
@@ -338,10 +341,10 @@ def plot_image_trajectories(log: SimulationLog, scenario: Scenario, path: PathLi
             if not fit.valid[i]:
                 continue
             px = cam.to_pixels(pred[i])
-            ax.plot(px[:, 0], px[:, 1], ls=ls, lw=1.6, color=f"C{i}", alpha=alpha)
+            ax.plot(px[:, 0], px[:, 1], ls=ls, lw=1.6, color=colors[i], alpha=alpha)
         if j < len(fit_idx) - 1:  # the points servoed on at that time (the last: big squares below)
             f = log.outputs[ti].features_px
-            ax.scatter(f[:, 0], f[:, 1], s=22, marker="s", c=[f"C{i}" for i in range(k)], alpha=alpha,
+            ax.scatter(f[:, 0], f[:, 1], s=22, marker="s", c=colors, alpha=alpha,
                        edgecolors="k", linewidths=0.5, zorder=4)
         fit_handles.append(Line2D([], [], ls=ls, lw=1.6, color="0.3", alpha=alpha,
                                   label=f"fitted orbit at t = {log.t[ti]:.1f} s"))
@@ -355,12 +358,12 @@ def plot_image_trajectories(log: SimulationLog, scenario: Scenario, path: PathLi
         f = final.features_px
         for i in range(k):
             if np.all(np.isfinite(f[i])):
-                ax.plot(*f[i], "s", ms=9, mfc="none", mec=f"C{i}", mew=2.0)
+                ax.plot(*f[i], "s", ms=9, mfc="none", mec=colors[i], mew=2.0)
     ax.plot(desired[:, 0], desired[:, 1], "x", ms=11, mew=2.5, color="k", zorder=5)
     for i in range(k):
         ax.annotate(f"{i}", desired[i], textcoords="offset points", xytext=(7, 7), fontsize=9)
 
-    handles: list[Any] = [Line2D([], [], color=f"C{i}", lw=1.0, label=f"marker {i} observed")
+    handles: list[Any] = [Line2D([], [], color=colors[i], lw=1.0, label=f"marker {i} observed")
                           for i in range(k)]
     handles += [Line2D([], [], ls="", marker="o", ms=7, mfc="white", mec="0.3", mew=1.8,
                        label="first detection")]

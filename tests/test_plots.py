@@ -7,12 +7,15 @@ from __future__ import annotations
 
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
 
 from armservo import plots
+from armservo.colors import marker_colors
 from armservo.compare import make_comparison_scenario
 from armservo.scenario import Scenario
 from armservo.simulation import SimulationLog
@@ -123,3 +126,19 @@ def test_titles_name_the_law_given_and_guess_only_the_phase_law() -> None:
     assert plots._law_label(ellipses, None) == ""  # type: ignore[arg-type]
     assert plots._law_label(ellipses, "on_ellipse") == " (law: on_ellipse)"  # type: ignore[arg-type]
     assert plots._law_label(phase, None) == " (law: phase)"  # type: ignore[arg-type]
+
+
+def test_a_marker_has_the_viewers_colour_in_the_plots(logs: dict[str, SimulationLog], scenario: Scenario,
+                                                     tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Marker 0 was red in the viewer and its replay, blue (matplotlib's C0) in the plots."""
+    figures: list[Any] = []
+    new = plots._new_figure
+    monkeypatch.setattr(plots, "_new_figure", lambda *a: figures.append(new(*a)) or figures[-1])
+    plots.plot_image_trajectories(logs["phase"], scenario, tmp_path / "img.png")
+    plots.plot_errors_and_velocities(logs["phase"], tmp_path / "e.png", desired_px=scenario.desired_pixels)
+    colors = marker_colors(4)
+    image_ax, error_ax = figures[0].axes[0], figures[1].axes[0]
+    for i in range(4):  # (each marker's observed track first, then the markers' image errors)
+        assert to_rgb(image_ax.lines[2 * i].get_color()) == pytest.approx(colors[i])
+        marker_line = next(ln for ln in error_ax.lines if ln.get_label() == f"marker {i}")
+        assert to_rgb(marker_line.get_color()) == pytest.approx(colors[i])
