@@ -55,26 +55,26 @@ def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) ->
     return arr
 
 
-def positive(value: float, name: str) -> float:
-    """Return ``value`` as a float if finite and > 0, else raise ValueError naming ``name``."""
+def _finite(value: float, name: str, zero: bool) -> float:
+    """``value`` as a float, finite and > 0 (or >= 0 with ``zero``); TypeError for no number,
+    ValueError otherwise, naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    if not np.isfinite(v) or v < 0 or (v == 0 and not zero):
+        raise ValueError(f"{name} must be finite and {'>=' if zero else '>'} 0, got {value!r}")
     return v
+
+
+def positive(value: float, name: str) -> float:
+    """Return ``value`` as a float if finite and > 0, else raise ValueError naming ``name``."""
+    return _finite(value, name, zero=False)
 
 
 def nonnegative(value: float, name: str) -> float:
     """Return ``value`` as a float if finite and >= 0, else raise ValueError naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0:
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
-    return v
+    return _finite(value, name, zero=True)
 
 
 def count(value: int, name: str, minimum: int = 1) -> int:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from armservo._blas import single_threaded_blas
-from armservo.compare import AXES, OFFSET_DEG, OFFSET_M
+from armservo.compare import AXES
 from armservo.laws import LAWS
 from armservo.robots import available_robots, load_robot_config
 from armservo.servo import ServoOutput
@@ -93,19 +93,13 @@ def _seed(text: str) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from armservo.demo import DemoConfig, build_scenario
     from armservo.metrics import evaluate
-    from armservo.scenario import make_scenario
     from armservo.simulation import simulate
-    from armservo.target import satellite_mockup
 
-    if args.robot not in available_robots():
-        raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
-    try:
-        scenario = make_scenario(args.robot, target=satellite_mockup(), rate=args.rate,
-                                 axis_camera=AXES[args.axis], standoff=args.standoff,
-                                 seed=args.seed, offset_m=OFFSET_M, offset_deg=OFFSET_DEG)
-    except RuntimeError as exc:  # (no start pose from which the markers are seen, say)
-        raise UsageError(f"cannot build the {args.robot} scenario: {exc}") from None
+    # (the demo's scenario and its checks, headless)
+    scenario = build_scenario(DemoConfig(robot=args.robot, axis=args.axis, rate=args.rate,
+                                         standoff=args.standoff, seed=args.seed))
     servo = scenario.servo(law=args.law, mode=args.mode)
     world = scenario.world(noise_px=args.noise, seed=args.seed)
     d, a = scenario.start_offset

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from armservo.cli import AXES, UsageError, _Parser, add_scenario_arguments
+from armservo.compare import OFFSET_DEG, OFFSET_M
 from armservo.laws import LAWS
 
 if TYPE_CHECKING:
@@ -53,8 +54,6 @@ TRACE_SAMPLES = 60
 #: trace geometry at most every 10 sent frames anyway).
 TRACE_EVERY_TICKS = 5
 #: Start offset ranges of the demo scenario (the same as ``armservo run``).
-OFFSET_M = (0.15, 0.25)
-OFFSET_DEG = (20.0, 45.0)
 
 
 @dataclass
