@@ -23,7 +23,7 @@ import numpy as np
 from armservo._blas import single_threaded_blas
 from armservo.compare import AXES
 from armservo.laws import LAWS
-from armservo.robots import available_robots, load_robot_config
+from armservo.robots import available_robots, check_robot_name, load_robot_config
 from armservo.servo import ServoOutput
 
 
@@ -134,8 +134,6 @@ def _law_list(text: str) -> tuple[str, ...]:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from armservo.compare import compare_laws, format_table
 
-    if args.robot not in available_robots():
-        raise UsageError(f"unknown robot {args.robot!r}; known robots: {', '.join(available_robots())}")
     try:
         result = compare_laws(robot=args.robot, axis=args.axis, rate=args.rate, noise=args.noise,
                               duration=args.duration, seed=args.seed, laws=args.laws,
@@ -176,10 +174,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         split_solvers,
     )
 
-    for robot in args.robots:
-        if robot not in available_robots():
-            raise UsageError(f"unknown robot {robot!r}; known robots: {', '.join(available_robots())}")
     try:
+        for robot in args.robots:
+            check_robot_name(robot)
         solvers, skipped = split_solvers(args.solvers or DEFAULT_SOLVERS)
     except ValueError as exc:
         raise UsageError(str(exc)) from None

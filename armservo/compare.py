@@ -27,7 +27,7 @@ from armservo._blas import single_threaded_blas
 from armservo._io import check_out_dir, json_safe, mp_context
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
-from armservo.robots import available_robots
+from armservo.robots import check_robot_name
 from armservo.scenario import Scenario, make_scenario
 from armservo.simulation import SimulationLog
 from armservo.target import satellite_mockup
@@ -168,9 +168,7 @@ def _run_law(robot: str, axis: str, rate: float, noise: float, duration: float, 
 
 def _check_settings(robot: str, axis: str, rate: float, noise: float, duration: float,
                     laws: Sequence[str], mode: str, workers: int) -> None:
-    robots = available_robots()
-    if robot not in robots:
-        raise ValueError(f"unknown robot {robot!r}; robots: {', '.join(robots)}")
+    check_robot_name(robot)
     _axis_vector(axis)
     for name, v in (("rate", rate), ("noise", noise)):
         if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):

@@ -254,13 +254,14 @@ def fitted_traces(out: ServoOutput, camera: Camera, n: int = TRACE_SAMPLES) -> l
 
 def build_scenario(cfg: DemoConfig) -> Scenario:
     """The demo's scenario: the satellite mock-up in front of ``cfg.robot``'s home view."""
-    from armservo.robots import RobotConfigError, available_robots
+    from armservo.robots import RobotConfigError, check_robot_name
     from armservo.scenario import make_scenario
     from armservo.target import satellite_mockup
 
-    known = available_robots()
-    if cfg.robot not in known:
-        raise UsageError(f"unknown robot {cfg.robot!r}; known robots: {', '.join(known)}")
+    try:
+        check_robot_name(cfg.robot)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     try:
         return make_scenario(cfg.robot, target=satellite_mockup(), rate=cfg.rate,
                              axis_camera=AXES[cfg.axis], standoff=cfg.standoff, seed=cfg.seed,

@@ -85,6 +85,18 @@ def available_robots(directory: Path | None = None) -> list[str]:
     return sorted(p.stem for p in d.glob("*.toml"))
 
 
+def check_robot_name(name: str, directory: Path | None = None) -> str:
+    """``name`` if it is a configured robot (see :func:`available_robots`).
+
+    Raises:
+        ValueError: it is not; the message lists the known ones.
+    """
+    known = available_robots(directory)
+    if name not in known:
+        raise ValueError(f"unknown robot {str(name)!r}; known robots: {', '.join(known) or 'none'}")
+    return name
+
+
 @cache
 def example_robot_data_dir() -> Path:
     """The installed ``share/example-robot-data`` folder (holds ``robots/<..>_description``)."""
@@ -162,10 +174,7 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
         path = p
     else:
         d = directory if directory is not None else robots_dir()
-        path = d / f"{name_or_path}.toml"
-        if not path.is_file():
-            known = ", ".join(available_robots(d)) or "none"
-            raise ValueError(f"unknown robot {str(name_or_path)!r}; known robots: {known}")
+        path = d / f"{check_robot_name(str(name_or_path), d)}.toml"
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:

@@ -203,6 +203,29 @@ def test_plots_are_written(recorded: tuple[DemoResult, str, float, Path]) -> Non
     assert "plots: " in out
 
 
+def test_a_replay_that_cannot_be_written_after_the_run_fails_the_demo_but_keeps_the_plots(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """The file was checked writable at the start; a disk can still fail at the end: the run's
+    results stand, the plots are still written, the failure is named and the status is 1."""
+    from armservo.viewer import MeshcatViewer
+
+    def full_disk(self: MeshcatViewer, path: Path) -> Path:
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(MeshcatViewer, "save_html", full_disk)
+    stream = io.StringIO()
+    cfg = DemoConfig(duration=2.0, realtime=False, headless=True, record=tmp_path / "out.html",
+                     plots=tmp_path / "plots", progress=False)
+    res = run_demo(cfg, stream=stream)
+    err = capsys.readouterr().err
+    assert res.exit_status == 1 and not res.interrupted
+    assert "armservo: --record failed: [Errno 28] No space left on device" in err, err
+    assert "record" not in res.outputs and not (tmp_path / "out.html").exists()
+    assert res.metrics is not None and SUMMARY.search(stream.getvalue()), stream.getvalue()
+    if _plots_module() is not None:
+        assert (tmp_path / "plots" / "errors.png").is_file() and "errors" in res.outputs
+
+
 # ---------------------------------------------------------------------------------- live, in a browser
 class _Lines:
     """Collect a pipe's lines in a thread (so reading never blocks the test)."""
