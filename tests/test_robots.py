@@ -17,7 +17,7 @@ import pytest
 import armservo
 from armservo import Arm, RobotConfigError
 from armservo.arm import CAMERA_FRAME
-from armservo.robots import load_robot_config, resolve_example_robot_data
+from armservo.robots import check_robot_name, load_robot_config, resolve_example_robot_data
 
 KNOWN = ("panda", "ur5", "ur10")
 EXPECTED_NV = {"panda": 7, "ur5": 6, "ur10": 6}
@@ -91,12 +91,13 @@ def test_camera_frame_is_the_configured_mount(panda: Arm) -> None:
     np.testing.assert_allclose(cfg.camera_mount.translation, [0.05, 0.0, 0.05])
 
 
-@pytest.mark.parametrize("loader", [load_robot_config, Arm.from_robot])
+@pytest.mark.parametrize("loader", [load_robot_config, Arm.from_robot, check_robot_name])
 def test_unknown_robot_name_lists_the_known_ones(loader: object) -> None:
     with pytest.raises(ValueError, match="nosuchrobot") as exc:
         loader("nosuchrobot")  # type: ignore[operator]
     for name in KNOWN:
         assert name in str(exc.value)
+        assert check_robot_name(name) == name
 
 
 def test_robots_dir_environment_variable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
