@@ -30,6 +30,32 @@ CAMERA_FRAME = "armservo_camera"
 DEFAULT_ACCEL_PER_VELOCITY = 2.0  # [1/s]
 
 
+def _joints_at(model: pin.Model, coordinates: NDArray[np.intp]) -> list[str]:
+    """Names of the joints that own the given position coordinates (indices into q)."""
+    owners = [model.names[j] for j in range(1, model.njoints) for _ in range(model.joints[j].nq)]
+    return sorted({owners[int(i)] for i in coordinates})
+
+
+def _set_locked(full: pin.Model, jid: int, position: float, q_ref: FloatArray) -> None:
+    """Write a locked joint's position [rad or m] into ``q_ref`` (a continuous joint's as
+    ``(cos, sin)``)."""
+    j = full.joints[jid]
+    if j.nq == 2:
+        q_ref[j.idx_q:j.idx_q + 2] = math.cos(position), math.sin(position)
+    else:
+        q_ref[j.idx_q] = position
+
+
+def _frame_id(model: pin.Model, name: str, where: str) -> int:
+    """Index of the frame ``name``; a link's when a joint has the same name (URDFs may)."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        frames = sorted({f.name for f in model.frames})
+        raise ValueError(f"camera_parent {name!r} is not a frame of {where}; frames: {frames}")
+    bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    return (bodies or ids)[0]
+
+
 class Arm:
     """A fixed-base serial arm with an eye-in-hand camera.
 
@@ -68,8 +94,8 @@ class Arm:
         self.a_max = np.array(a_max, dtype=float)
         self.q_home = as_vector(q_home, model.nq, "q_home")
         if np.any(self.q_home < self.q_min) or np.any(self.q_home > self.q_max):
-            bad = [model.names[int(j) + 1] for j in np.flatnonzero(
-                (self.q_home < self.q_min) | (self.q_home > self.q_max))]
+            bad = _joints_at(model, np.flatnonzero(
+                (self.q_home < self.q_min) | (self.q_home > self.q_max)))
             raise ValueError(f"q_home is outside the position limits of joints {bad}")
         self._urdf = urdf
         self._package_dirs = tuple(package_dirs)
@@ -122,7 +148,8 @@ class Arm:
             camera_mount: ``camera_parent`` <- camera optical frame (z forward, x right, y down).
                 Default identity.
             locked_joints: joint names to remove (held at 0 clipped into limits), or a mapping
-                name -> position.
+                name -> position [rad or m], within the joint's limits; a continuous joint
+                (no limits) can be locked at any angle.
             q_home: home posture of the remaining joints; default: 0 clipped into the limits.
             velocity_limits: (nv,) [rad/s]; default the URDF's.
             acceleration_limits: (nv,) [rad/s²]; default ``2/s`` x the velocity limits.
@@ -130,12 +157,22 @@ class Arm:
 
         Raises:
             FileNotFoundError: no such URDF.
+            TypeError: an argument of the wrong type (a string for ``locked_joints``...).
             ValueError: a joint or frame name that the URDF does not have (the message lists
-                those it has), continuous joints, or limits of the wrong size or sign.
+                those it has); continuous joints not locked, a floating joint, no joint left;
+                a camera on a frame no joint moves, a mount that is not a rigid motion; limits
+                of the wrong size or sign, inverted, or a locked position outside them.
         """
         path = Path(urdf_path)
         if not path.is_file():
             raise FileNotFoundError(f"URDF not found: {path}")
+        if not isinstance(camera_parent, str):
+            raise TypeError(f"camera_parent must be a frame name (str), got {camera_parent!r}")
+        if isinstance(package_dirs, str | Path):
+            package_dirs = (package_dirs,)  # (one folder, not its characters)
+        if isinstance(locked_joints, str):
+            raise TypeError(f"locked_joints must be a sequence of joint names or a mapping, "
+                            f"got the string {locked_joints!r}")
         try:
             full = pin.buildModelFromUrdf(str(path))
         except (RuntimeError, ValueError) as exc:
@@ -162,27 +199,49 @@ class Arm:
             jid = full.getJointId(jname)
             lock_ids.append(jid)
             j = full.joints[jid]
-            if j.nq != 1:
-                raise ValueError(f"locked joint {jname!r} must have one coordinate")
-            lo, hi = full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q]
-            q_ref[j.idx_q] = np.clip(0.0 if pos is None else pos, lo, hi)
-            locked[jname] = float(q_ref[j.idx_q])
-        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+            if j.nv != 1 or j.nq not in (1, 2):
+                raise ValueError(f"locked joint {jname!r} is a {j.shortname()} joint: only joints "
+                                 "of one degree of freedom can be locked")
+            position = 0.0 if pos is None else pos  # (a continuous joint: any angle)
+            if j.nq == 1:
+                lo, hi = full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q]
+                if pos is not None and not lo <= pos <= hi:
+                    raise ValueError(f"locked joint {jname!r}: position {pos:g} is outside its "
+                                     f"limits [{lo:g}, {hi:g}]")
+                position = float(np.clip(position, lo, hi))  # (the default 0, into the limits)
+            locked[jname] = position
+            _set_locked(full, jid, position, q_ref)
+        try:
+            model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+        except (RuntimeError, ValueError) as exc:  # e.g. a link and a joint of the same name
+            raise ValueError(f"{path}: Pinocchio cannot lock joints {sorted(locked)} of this URDF "
+                             f"(rename what the message names): {exc}") from None
 
-        if model.nq != model.nv:
+        unsupported = [f"{model.names[i]} ({model.joints[i].shortname()})"
+                       for i in range(1, model.njoints) if model.joints[i].nq != model.joints[i].nv]
+        if unsupported:
             raise ValueError(
-                f"{path}: joints with nq != nv (continuous or free-flyer) are not supported; "
-                "lock them or give them limits"
+                f"{path}: joints {unsupported} have no position limits (continuous) or are "
+                "floating; lock the continuous ones (locked_joints) or give them limits in the "
+                "URDF; a floating base is not supported"
             )
-        if not model.existFrame(camera_parent):
-            frames = sorted({f.name for f in model.frames})
-            raise ValueError(f"camera_parent {camera_parent!r} is not a frame of {path.name}; "
-                             f"frames: {frames}")
-        parent_id = model.getFrameId(camera_parent)
+        if model.nv < 1:
+            raise ValueError(f"{path}: no joint is left to move the camera"
+                             + (f" (locked: {sorted(locked)})" if locked else ""))
+        parent_id = _frame_id(model, camera_parent, path.name)
         parent = model.frames[parent_id]
+        if parent.parentJoint == 0:
+            raise ValueError(f"camera_parent {camera_parent!r} is fixed to the world: no joint "
+                             "moves the camera")
         mount = camera_mount if camera_mount is not None else pin.SE3.Identity()
         if not isinstance(mount, pin.SE3):
             raise TypeError(f"camera_mount must be a pinocchio.SE3, got {type(mount).__name__}")
+        R, p = np.asarray(mount.rotation), np.asarray(mount.translation)
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(p))):
+            raise ValueError("camera_mount must be finite")
+        if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+            raise ValueError("camera_mount's rotation must be a rotation matrix (orthonormal, "
+                             "det +1)")
         frame = pin.Frame(CAMERA_FRAME, parent.parentJoint, parent_id,
                           parent.placement * mount, pin.FrameType.OP_FRAME)
         cam_id = model.addFrame(frame, False)
@@ -190,6 +249,10 @@ class Arm:
         q_min, q_max = model.lowerPositionLimit, model.upperPositionLimit
         if not (np.all(np.isfinite(q_min)) and np.all(np.isfinite(q_max))):
             raise ValueError(f"{path}: every joint needs finite position limits")
+        inverted = _joints_at(model, np.flatnonzero(q_min > q_max))
+        if inverted:
+            raise ValueError(f"{path}: joints {inverted} have a lower position limit above the "
+                             "upper one")
         if q_home is None:
             home = np.clip(np.zeros(model.nq), q_min, q_max)
         else:
@@ -249,6 +312,8 @@ class Arm:
         pose = pin.updateFramePlacement(self.model, self.data, self.camera_frame_id)
         # (a new array: eigenpy copies the returned matrix)
         J = pin.getFrameJacobian(self.model, self.data, self.camera_frame_id, pin.LOCAL)
+        if J.ndim == 1:  # (eigenpy returns a (6, 1) matrix as a vector)
+            J = J.reshape(6, 1)
         return pin.SE3(pose), J
 
     def integrate(self, q: ArrayLike, qdot: ArrayLike, dt: float) -> FloatArray:
@@ -278,6 +343,8 @@ class Arm:
         Returns:
             ``(q, converged)``; q always respects the position limits.
         """
+        if not isinstance(target, pin.SE3):
+            raise TypeError(f"target must be a pinocchio.SE3, got {type(target).__name__}")
         q = self.q_home.copy() if q0 is None else self.check_q(q0).copy()
         for _ in range(iterations):
             pose, J = self.camera_kinematics(q)
@@ -310,15 +377,18 @@ class Arm:
             if self._urdf is None:
                 raise ValueError("this Arm was not built from a URDF: no visual model")
             full = pin.buildModelFromUrdf(str(self._urdf))
-            geom = pin.buildGeomFromUrdf(full, str(self._urdf), pin.GeometryType.VISUAL,
-                                         package_dirs=[str(p) for p in self._package_dirs])
+            try:
+                geom = pin.buildGeomFromUrdf(full, str(self._urdf), pin.GeometryType.VISUAL,
+                                             package_dirs=[str(p) for p in self._package_dirs])
+            except (RuntimeError, ValueError) as exc:
+                raise ValueError(f"{self._urdf}: cannot load its meshes ({exc}); package_dirs "
+                                 f"(searched: {[str(p) for p in self._package_dirs]}) must hold "
+                                 "the packages of its package:// URIs") from None
             if self._locked:
                 q_ref = pin.neutral(full)
-                ids = []
-                for jname, pos in self._locked.items():
-                    jid = full.getJointId(jname)
-                    ids.append(jid)
-                    q_ref[full.joints[jid].idx_q] = pos
+                ids = [full.getJointId(jname) for jname in self._locked]
+                for jid, pos in zip(ids, self._locked.values(), strict=True):
+                    _set_locked(full, jid, pos, q_ref)
                 _, geom = pin.buildReducedModel(full, geom, ids, q_ref)
             self._visual = geom
         return self._visual

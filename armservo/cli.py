@@ -23,7 +23,7 @@ import numpy as np
 from armservo._blas import single_threaded_blas
 from armservo.compare import AXES
 from armservo.laws import LAWS
-from armservo.robots import available_robots, check_robot_name, load_robot_config
+from armservo.robots import RobotConfigError, available_robots, check_robot_name, load_robot_config
 from armservo.servo import ServoOutput
 
 
@@ -40,10 +40,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
+    status = 0
     for name in available_robots():
-        cfg = load_robot_config(name)
+        try:
+            cfg = load_robot_config(name)
+        except ValueError as exc:  # (one broken file: the others are still listed)
+            print(f"armservo robots: {exc}", file=sys.stderr)
+            status = 1
+            continue
         print(f"{name:8s} {cfg.description}")
-    return 0
+    return status
 
 
 #: The longest simulated time a command takes [s]: a day, 2.6 million frames at 30 fps.
@@ -59,7 +65,8 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
 
 
-def _nonneg(text: str) -> float:
+def nonnegative_arg(text: str) -> float:
+    """argparse ``type``: a finite number >= 0 (for scripts' options too)."""
     v = _number(text)
     if not math.isfinite(v) or v < 0:
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
@@ -73,7 +80,8 @@ def _positive(text: str) -> float:
     return v
 
 
-def _duration(text: str) -> float:
+def duration_arg(text: str) -> float:
+    """argparse ``type``: a simulated time [s] from one frame to a day."""
     v = _number(text)
     if not MIN_DURATION_S <= v <= MAX_DURATION_S:  # (NaN fails)
         raise argparse.ArgumentTypeError(
@@ -82,7 +90,8 @@ def _duration(text: str) -> float:
     return v
 
 
-def _seed(text: str) -> int:
+def seed_arg(text: str) -> int:
+    """argparse ``type``: a seed, an integer >= 0."""
     try:
         v = int(text)
     except ValueError:
@@ -255,11 +264,11 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
                    help="continuous servoing or the paper's stop-and-go")
     p.add_argument("--axis", default="z", choices=sorted(AXES),
                    help="spin axis in the desired camera frame")
-    p.add_argument("--rate", type=_nonneg, default=0.5, help="target spin rate [rad/s] (>= 0)")
-    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px] (>= 0)")
+    p.add_argument("--rate", type=nonnegative_arg, default=0.5, help="target spin rate [rad/s] (>= 0)")
+    p.add_argument("--noise", type=nonnegative_arg, default=0.5, help="pixel noise std [px] (>= 0)")
     p.add_argument("--standoff", type=_positive, default=0.4, help="desired marker depth [m]")
-    p.add_argument("--duration", type=_duration, default=60.0, help="simulated time [s]")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed (start offset, noise)")
+    p.add_argument("--duration", type=duration_arg, default=60.0, help="simulated time [s]")
+    p.add_argument("--seed", type=seed_arg, default=0, help="random seed (start offset, noise)")
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -338,11 +347,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default="panda", help="configured robot name (see 'armservo robots')")
     p.add_argument("--axis", default="z", choices=list(AXES),
                    help="spin axis in the desired camera frame")
-    p.add_argument("--rate", type=_nonneg, default=0.5, help="spin rate [rad/s]")
-    p.add_argument("--noise", type=_nonneg, default=0.5, help="pixel noise std [px]")
-    p.add_argument("--duration", type=_duration, default=None,
+    p.add_argument("--rate", type=nonnegative_arg, default=0.5, help="spin rate [rad/s]")
+    p.add_argument("--noise", type=nonnegative_arg, default=0.5, help="pixel noise std [px]")
+    p.add_argument("--duration", type=duration_arg, default=None,
                    help="simulated time [s] (default eight revolutions)")
-    p.add_argument("--seed", type=_seed, default=1, help="seed of the start pose")
+    p.add_argument("--seed", type=seed_arg, default=1, help="seed of the start pose")
     p.add_argument("--laws", type=_law_list, default=DEFAULT_LAWS,
                    help=f"comma-separated laws (default {','.join(DEFAULT_LAWS)})")
     p.add_argument("--mode", default="continuous", choices=MODES, help="servo mode")
@@ -419,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="balanced (default): each value of each factor in as many of the drawn "
                         "conditions as the others; random: a plain draw (that of earlier "
                         "versions)")
-    p.add_argument("--duration", type=_duration, default=None,
+    p.add_argument("--duration", type=duration_arg, default=None,
                    help="simulated time per run [s] (default 5 revolutions, 30-180 s)")
     p.add_argument("--workers", type=int, default=2, help="worker processes")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("sweep-out"),
@@ -456,7 +465,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with single_threaded_blas():
             return int(args.func(args))
-    except UsageError as exc:
+    except (UsageError, RobotConfigError) as exc:  # (a robot file, wherever it was read)
         print(f"armservo: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -43,7 +43,7 @@ class RobotConfig:
         camera_mount: parent frame <- camera optical frame (z forward, x right, y down).
         q_home: home posture [rad], the camera looking forward.
         velocity_limits: per joint [rad/s], or None for the URDF's.
-        acceleration_limits: per joint [rad/s²].
+        acceleration_limits: per joint [rad/s²], or None for 2/s x the velocity limits.
         description: free text.
     """
 
@@ -57,18 +57,24 @@ class RobotConfig:
     camera_mount: pin.SE3
     q_home: tuple[float, ...]
     velocity_limits: tuple[float, ...] | None
-    acceleration_limits: tuple[float, ...]
+    acceleration_limits: tuple[float, ...] | None
     description: str = ""
 
 
 def robots_dir() -> Path:
     """Folder holding the robot files.
 
-    Order: ``$ARMSERVO_ROBOTS_DIR``; ``robots/`` shipped inside the installed wheel; the
-    repository's top-level ``robots/`` (editable install / source checkout).
+    Order: ``$ARMSERVO_ROBOTS_DIR`` (instead of the shipped files, not in addition);
+    ``robots/`` shipped inside the installed wheel; the repository's top-level ``robots/``
+    (editable install / source checkout).
+
+    Raises:
+        RobotConfigError: ``$ARMSERVO_ROBOTS_DIR`` is set but is not a folder.
     """
     env = os.environ.get(_ENV_DIR)
     if env:
+        if not Path(env).is_dir():
+            raise RobotConfigError(f"${_ENV_DIR} is {env!r}, not a folder")
         return Path(env)
     here = Path(__file__).resolve().parent
     for candidate in (here / "robots", here.parent / "robots"):
@@ -125,12 +131,15 @@ def resolve_example_robot_data(relative: str) -> tuple[Path, tuple[Path, ...]]:
     return path, (root.parent,)
 
 
-def _get(table: dict[str, Any], key: str, kind: type | tuple[type, ...], path: Path) -> Any:
+def _get(table: dict[str, Any], key: str, kind: type | tuple[type, ...], path: Path,
+         section: str = "") -> Any:
+    """``table[key]`` of type ``kind``; ``section`` names the table in messages (``"camera."``)."""
     if key not in table:
-        raise RobotConfigError(f"{path}: missing key {key!r} (present: {sorted(table)})")
+        raise RobotConfigError(f"{path}: missing key {section + key!r} (present: {sorted(table)})")
     value = table[key]
     if not isinstance(value, kind) or isinstance(value, bool):
-        raise RobotConfigError(f"{path}: key {key!r} has the wrong type ({type(value).__name__})")
+        raise RobotConfigError(f"{path}: key {section + key!r} has the wrong type "
+                               f"({type(value).__name__})")
     return value
 
 
@@ -182,7 +191,7 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
     except OSError as exc:
         raise RobotConfigError(f"{path}: cannot read: {exc}") from None
 
-    allowed = {"description", "urdf", "locked_joints", "camera", "q_home", "limits"}
+    allowed = {"description", "urdf", "package_dirs", "locked_joints", "camera", "q_home", "limits"}
     unknown = set(data) - allowed
     if unknown:
         raise RobotConfigError(f"{path}: unknown keys {sorted(unknown)} (allowed: {sorted(allowed)})")
@@ -197,7 +206,18 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
         urdf = (path.parent / urdf_spec).resolve()
         if not urdf.is_file():
             raise RobotConfigError(f"{path}: key 'urdf': no file {urdf}")
-        package_dirs = (urdf.parent,)
+        # package://<pkg>/... resolves below a folder holding <pkg>: in the usual layout
+        # <pkg>/urdf/<arm>.urdf that is two levels up
+        package_dirs = tuple(urdf.parents[:3])
+    if "package_dirs" in data:
+        dirs = data["package_dirs"]
+        if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+            raise RobotConfigError(f"{path}: key 'package_dirs' must be a list of folder paths")
+        extra = tuple((path.parent / d).resolve() for d in dirs)
+        missing = [str(d) for d in extra if not d.is_dir()]
+        if missing:
+            raise RobotConfigError(f"{path}: key 'package_dirs': no folder {', '.join(missing)}")
+        package_dirs = (*extra, *package_dirs)
 
     locked = data.get("locked_joints", {})
     if not isinstance(locked, dict):
@@ -207,14 +227,14 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
             raise RobotConfigError(f"{path}: locked_joints.{k} must be a finite number, got {v!r}")
 
     camera = _get(data, "camera", dict, path)
-    parent = _get(camera, "parent", str, path)
-    limits = _get(data, "limits", dict, path)
+    parent = _get(camera, "parent", str, path, "camera.")
+    limits = _get(data, "limits", dict, path) if "limits" in data else {}
     unknown = set(limits) - {"velocity", "acceleration"}
     if unknown:
         raise RobotConfigError(f"{path}: unknown keys in [limits]: {sorted(unknown)}")
-    velocity = _floats(limits["velocity"], "limits.velocity", path) if "velocity" in limits else None
-    acceleration = _floats(_get(limits, "acceleration", list, path), "limits.acceleration", path)
-    for key, vals in (("limits.velocity", velocity or ()), ("limits.acceleration", acceleration)):
+    velocity, acceleration = (_floats(limits[k], f"limits.{k}", path) if k in limits else None
+                              for k in ("velocity", "acceleration"))
+    for key, vals in (("limits.velocity", velocity or ()), ("limits.acceleration", acceleration or ())):
         if any(v <= 0 for v in vals):
             raise RobotConfigError(f"{path}: key {key!r} must be > 0")
 
@@ -230,5 +250,5 @@ def load_robot_config(name_or_path: str | Path, directory: Path | None = None) -
         q_home=_floats(_get(data, "q_home", list, path), "q_home", path),
         velocity_limits=velocity,
         acceleration_limits=acceleration,
-        description=str(data.get("description", "")),
+        description=_get(data, "description", str, path) if "description" in data else "",
     )

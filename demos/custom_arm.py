@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 import armservo
-from armservo.cli import _duration, _nonneg, _seed
+from armservo.cli import duration_arg, nonnegative_arg, seed_arg
 from armservo.metrics import evaluate
 from armservo.robots import resolve_example_robot_data
 from armservo.scenario import make_scenario
@@ -83,9 +83,9 @@ def build_arm() -> armservo.Arm:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--view", action="store_true", help="show the run live in meshcat (in real time)")
-    ap.add_argument("--duration", type=_duration, default=60.0, help="simulated time [s]")
-    ap.add_argument("--rate", type=_nonneg, default=0.5, help="spin rate [rad/s]")
-    ap.add_argument("--seed", type=_seed, default=0)
+    ap.add_argument("--duration", type=duration_arg, default=60.0, help="simulated time [s]")
+    ap.add_argument("--rate", type=nonnegative_arg, default=0.5, help="spin rate [rad/s]")
+    ap.add_argument("--seed", type=seed_arg, default=0)
     args = ap.parse_args(argv)
 
     arm = build_arm()

@@ -163,6 +163,22 @@ def test_template_is_valid(tmp_path: Path) -> None:
     np.testing.assert_array_equal(arm2.q_home, arm.q_home)
 
 
+def test_limits_left_out_are_the_urdfs(tmp_path: Path) -> None:
+    """No [limits]: the URDF's velocity limits, and acceleration limits reaching them in 0.5 s;
+    [limits] with the velocity only: those, and the same rule for the acceleration."""
+    urdf_v = Arm.from_robot(str(write(tmp_path, template(), "ref.toml")))
+    none = write(tmp_path, template(velocity=None, acceleration=None).replace("[limits]", ""),
+                 "none.toml")
+    cfg = load_robot_config(none)
+    assert cfg.velocity_limits is None and cfg.acceleration_limits is None
+    arm = Arm.from_robot(str(none))
+    np.testing.assert_array_equal(arm.v_max, arm.model.velocityLimit)
+    np.testing.assert_allclose(arm.a_max, 2.0 * arm.v_max)
+    vel = Arm.from_robot(str(write(tmp_path, template(acceleration=None), "vel.toml")))
+    np.testing.assert_array_equal(vel.v_max, urdf_v.v_max)
+    np.testing.assert_allclose(vel.a_max, 2.0 * urdf_v.v_max)
+
+
 # (case id, file text, words the message must contain besides the file path)
 LOAD_ERRORS = [
     ("invalid-toml", template() + 'oops = "unterminated\n', ["TOML"]),
@@ -172,7 +188,13 @@ LOAD_ERRORS = [
     ("urdf-not-in-example-robot-data", template(urdf='"example-robot-data:nope/x.urdf"'),
      ["urdf", "nope/x.urdf"]),
     ("urdf-relative-missing", template(urdf='"no/such/file.urdf"'), ["urdf", "file.urdf"]),
-    ("missing-acceleration", template(acceleration=None), ["acceleration"]),
+    ("limits-not-a-table", template(velocity=None, acceleration=None).replace(
+        "[limits]", "").replace('description = "test arm"', 'description = "test arm"\nlimits = 3'),
+     ["limits", "wrong type"]),
+    ("description-not-a-string", template().replace('"test arm"', "5"), ["description"]),
+    ("package-dirs-not-a-list", template(top_extra='package_dirs = "meshes"'), ["package_dirs"]),
+    ("package-dirs-missing-folder", template(top_extra='package_dirs = ["no_such_folder"]'),
+     ["package_dirs", "no_such_folder"]),
     ("acceleration-not-a-list", template(acceleration="5.0"), ["acceleration"]),
     ("acceleration-non-number", template(acceleration='[5.0, "fast", 5.0, 8.0, 8.0, 8.0]'),
      ["acceleration"]),
@@ -193,15 +215,14 @@ LOAD_ERRORS = [
     ("unknown-top-level-key", template(top_extra="colour = 'red'"), ["colour"]),
     ("unknown-camera-key", template(camera_extra="fov = 60.0"), ["fov"]),
     ("unknown-limits-key", template(limits_extra="jerk = [1, 1, 1, 1, 1, 1]"), ["jerk"]),
-    ("missing-camera-parent", template().replace('parent = "tool0"', ""), ["parent"]),
+    ("missing-camera-parent", template().replace('parent = "tool0"', ""), ["camera.parent"]),
+
     ("locked-value-non-number", template(locked='wrist_3_joint = "closed"'),
      ["locked_joints", "wrist_3_joint"]),
     ("locked-value-nan", template(locked="wrist_3_joint = nan"), ["locked_joints", "wrist_3_joint",
                                                                  "finite"]),
     ("locked-value-inf", template(locked="wrist_3_joint = -inf"), ["locked_joints",
                                                                   "wrist_3_joint", "finite"]),
-    ("missing-limits-table", template(velocity=None, acceleration=None).replace("[limits]", ""),
-     ["limits"]),
 ]
 
 
@@ -232,6 +253,11 @@ URDF_ERRORS = [
      ["parent", "flange_of_dreams", "tool0", "wrist_3_link"]),
     ("locked-joint-not-in-urdf", template(locked="gripper_joint = 0.0"),
      ["locked", "gripper_joint", *UR_JOINTS]),
+    ("camera-on-the-world", template(parent='"world"'), ["world", "no joint moves the camera"]),
+    ("locked-outside-limits", template(locked="wrist_3_joint = 100.0",
+                                       q_home="[-0.304, -1.634, 1.12, -2.263, -1.286]",
+                                       velocity=None, acceleration=None),
+     ["wrist_3_joint", "position 100 is outside its limits"]),
 ]
 
 
