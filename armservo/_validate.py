@@ -55,13 +55,29 @@ def as_vector(value: ArrayLike, size: int, name: str, *, finite: bool = True) ->
     return arr
 
 
+def _number(value: float, name: str) -> float:
+    """``value`` as a float; TypeError naming ``name`` for no number (a string is none)."""
+    if isinstance(value, str | bytes):
+        raise TypeError(f"{name} must be a number, got the string {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, got {value!r}") from None
+
+
+def finite(value: float, name: str) -> float:
+    """Return ``value`` as a float if finite, else raise ValueError (TypeError for no number)
+    naming ``name``."""
+    v = _number(value, name)
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
 def _finite(value: float, name: str, zero: bool) -> float:
     """``value`` as a float, finite and > 0 (or >= 0 with ``zero``); TypeError for no number,
     ValueError otherwise, naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a number, got {value!r}") from None
+    v = _number(value, name)
     if not np.isfinite(v) or v < 0 or (v == 0 and not zero):
         raise ValueError(f"{name} must be finite and {'>=' if zero else '>'} 0, got {value!r}")
     return v

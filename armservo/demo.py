@@ -343,7 +343,9 @@ def run_demo(
     if realtime:  # (a kernel compiled inside the paced loop would stall it: armservo.warmup)
         from armservo.warmup import warm_up
 
-        say(f"kernels ready in {warm_up():.1f} s (compiled on the first run after an install)")
+        say("preparing the servo's kernels (compiled on the first run after an install, about "
+            "40 s; loaded from the cache after)")
+        say(f"kernels ready in {warm_up():.1f} s")
 
     viewer: MeshcatViewer | None = None
     url: str | None = None
@@ -359,7 +361,7 @@ def run_demo(
                 viewer = MeshcatViewer(arm, camera, scenario.target, zmq_url=cfg.zmq_url,
                                        desired_px=scenario.desired_pixels,
                                        rate_limit_hz=1.0 if cfg.headless else cfg.viewer_rate_hz)
-            except ConnectionError as exc:
+            except (ConnectionError, ValueError) as exc:  # (no server; meshes not found)
                 raise UsageError(str(exc)) from None
             if not cfg.headless:
                 url = viewer.url

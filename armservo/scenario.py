@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from armservo._validate import as_points, as_vector, count, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.metrics import Metrics, evaluate
@@ -124,20 +125,39 @@ def make_scenario(
         max_tries: start offsets drawn before giving up.
 
     Raises:
+        TypeError / ValueError: arguments of the wrong type or shape, or out of range (the
+            message names the argument).
         RuntimeError: no admissible start found (all markers visible, IK converged, joints
             inside their limits) within ``max_tries`` draws.
     """
     arm = Arm.from_robot(arm) if isinstance(arm, str) else arm
-    camera = camera or Camera()
+    if not isinstance(arm, Arm):
+        raise TypeError(f"arm must be an armservo.Arm or a robot name, got {type(arm).__name__}")
+    camera = Camera() if camera is None else camera
+    if not isinstance(camera, Camera):
+        raise TypeError(f"camera must be an armservo.Camera, got {type(camera).__name__}")
+    if target is not None and not isinstance(target, RigidTarget):
+        raise TypeError(f"target must be an armservo.target.RigidTarget, got {type(target).__name__}")
+    standoff = positive(standoff, "standoff")
+    ranges = []
+    for name, rng_ in (("offset_m", offset_m), ("offset_deg", offset_deg)):
+        lo, hi = as_vector(rng_, 2, name)
+        if not 0 <= lo <= hi:
+            raise ValueError(f"{name} must be a range (low, high) with 0 <= low <= high, "
+                             f"got {tuple(rng_)}")
+        ranges.append((float(lo), float(hi)))
+    offset_m, offset_deg = ranges[0], ranges[1]
+    max_tries = count(max_tries, "max_tries")
     q_des = arm.q_home.copy() if q_desired is None else arm.check_q(q_desired)
     T_des = arm.camera_pose(q_des)
     if target is not None:
         m, n, boxes, name = target.markers, target.normals, target.boxes, target.name
     else:
-        m = square_markers() if markers is None else np.asarray(markers, dtype=float)
+        m = square_markers() if markers is None else as_points(markers, 3, "markers",
+                                                                    allow_nan=False)
         n = np.tile([0.0, 0.0, 1.0], (len(m), 1)) if normals is None else np.asarray(normals)
         boxes, name = (), "square"
-    axis_world = T_des.rotation @ np.asarray(axis_camera, dtype=float)
+    axis_world = T_des.rotation @ as_vector(axis_camera, 3, "axis_camera")
     tgt = RigidTarget(m, n, place_target(T_des, m, standoff), axis_world, rate, phase0, boxes, name)
     world = World(arm, camera, tgt)
     desired_px = world.true_pixels(0.0, q_des)

@@ -31,7 +31,16 @@ from armservo._validate import all_finite, as_points, as_vector, count, nonnegat
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.gain import AdaptiveGain
-from armservo.laws import ErrorLaw, LawInput, LawOutput, LawStatus, keeps_traces, make_law
+from armservo.laws import (
+    LAWS,
+    ErrorLaw,
+    LawInput,
+    LawOutput,
+    LawStatus,
+    keeps_traces,
+    law_option_names,
+    make_law,
+)
 from armservo.laws.trajectory import TrajectoryLaw
 from armservo.limits import JointLimits, VelocityBounds
 from armservo.qp import QPSolver, QPStatus, check_cost_shapes, interaction_cost_into
@@ -98,6 +107,11 @@ class ServoOutput:
     speed_scale: float = 1.0
 
 
+#: The frame periods [s] the servo takes: a camera of 1 kHz to 1 Hz (the traces keep a buffer
+#: of frames: at 1 ns a frame it would not fit in memory).
+DT_RANGE = (1e-3, 1.0)
+
+
 class VisualServo:
     """Image-based visual servo of an eye-in-hand arm.
 
@@ -109,7 +123,7 @@ class VisualServo:
             desired view); the controller never reads true depth.
         law: error law name (see :data:`armservo.laws.LAWS`: ``classic``, ``paper``,
             ``on_ellipse``, ``phase``) or an :class:`ErrorLaw`.
-        dt: camera frame period [s]; the command is held for dt.
+        dt: camera frame period [s], in :data:`DT_RANGE`; the command is held for dt.
         mode: ``"continuous"`` (fit every frame on the ego-motion compensated window) or
             ``"stop_and_go"`` (the paper's Algorithm 1: come to rest, observe at least
             ``observe_frames`` frames until the traces can be trusted, fit, move on that fit
@@ -193,6 +207,12 @@ class VisualServo:
         desired = as_points(desired_pixels, 2, "desired_pixels", allow_nan=False)
         if desired.shape[0] == 0:
             raise ValueError("desired_pixels must hold at least one marker")
+        outside = np.flatnonzero((desired[:, 0] < 0) | (desired[:, 0] >= camera.width)
+                                 | (desired[:, 1] < 0) | (desired[:, 1] >= camera.height))
+        if outside.size:
+            raise ValueError(f"desired_pixels of markers {outside.tolist()} lie outside the "
+                             f"{camera.width}x{camera.height} px image: the camera could not see "
+                             "them there")
         self.arm = arm
         self.camera = camera
         self.desired_pixels = desired
@@ -201,6 +221,9 @@ class VisualServo:
         self._nq = arm.nq
         self.depth = positive(depth, "depth")
         self.dt = positive(dt, "dt")
+        if not DT_RANGE[0] <= self.dt <= DT_RANGE[1]:
+            raise ValueError(f"dt must lie in [{DT_RANGE[0]:g}, {DT_RANGE[1]:g}] s (a camera of "
+                             f"1 Hz to 1 kHz), got {self.dt:g}")
         self.gain: float | AdaptiveGain = gain if isinstance(gain, AdaptiveGain) \
             else positive(gain, "gain")
         self.damping = nonnegative(damping, "damping")
@@ -220,6 +243,11 @@ class VisualServo:
             # on_ellipse).
             law_options.setdefault("compensate", False)
             law_options.setdefault("settled_window_revolutions", 0.0)
+        if isinstance(law, str) and law in LAWS:
+            unknown = sorted(set(law_options) - law_option_names(law))
+            if unknown:
+                raise TypeError(f"VisualServo got unexpected keyword arguments {unknown}: neither "
+                                f"its own nor options of the {law} law (law_option_names)")
         self.law = make_law(law, **law_options)
         if observe_frames is None:  # the traces need the time; a law without them only rest
             observe_frames = round((OBSERVE_S if isinstance(self.law, TrajectoryLaw) else 1.0)

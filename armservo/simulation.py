@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from armservo._validate import nonnegative, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.servo import ServoOutput, VisualServo
@@ -39,8 +40,7 @@ class World:
     def __init__(self, arm: Arm, camera: Camera, target: RigidTarget, noise_px: float = 0.0,
                  seed: int = 0, facing_cos: float = 0.1, margin_px: float = 0.0,
                  blackouts: Sequence[tuple[float, float]] = ()) -> None:
-        if noise_px < 0 or not np.isfinite(noise_px):
-            raise ValueError(f"noise_px must be finite and >= 0, got {noise_px}")
+        noise_px = nonnegative(noise_px, "noise_px")
         for b in blackouts:
             if len(b) != 2 or not b[0] <= b[1]:
                 raise ValueError(f"blackouts must be (t0, t1) pairs with t0 <= t1, got {b!r}")
@@ -160,9 +160,15 @@ def simulate(
         duration: simulated time [s].
         callback: called after each tick with (index, output, q) (for viewers, progress).
         stop: return True to end the run early.
+
+    Raises:
+        ValueError: a duration that is not finite or shorter than one frame.
     """
     dt = servo.dt
     arm = world.arm
+    duration = positive(duration, "duration")
+    if round(duration / dt) < 1:
+        raise ValueError(f"duration ({duration:g} s) is shorter than one frame ({dt:g} s)")
     q = arm.check_q(q0).copy()
     servo.reset()
     rec = LogRecorder(world, dt)

@@ -10,7 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+
+from armservo._validate import as_vector, finite, positive
 
 FloatArray = NDArray[np.float64]
 
@@ -74,8 +76,8 @@ class RigidTarget:
         if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
             raise ValueError("axis must be a finite non-zero 3-vector")
         object.__setattr__(self, "axis", a / np.linalg.norm(a))
-        if not np.isfinite(self.rate) or not np.isfinite(self.phase0):
-            raise ValueError("rate and phase0 must be finite")
+        object.__setattr__(self, "rate", finite(self.rate, "rate"))
+        object.__setattr__(self, "phase0", finite(self.phase0, "phase0"))
 
     @property
     def k(self) -> int:
@@ -126,6 +128,14 @@ LAYOUTS: dict[str, tuple[tuple[float, float], ...]] = {
 }
 
 
+def _sizes(value: ArrayLike, name: str) -> tuple[float, float, float]:
+    """Three box edges [m], each finite and > 0."""
+    v = as_vector(value, 3, name)
+    if np.any(v <= 0):
+        raise ValueError(f"{name} must be three edges > 0 [m], got {v.tolist()}")
+    return float(v[0]), float(v[1]), float(v[2])
+
+
 def satellite_mockup(
     layout: str = "square",
     *,
@@ -146,15 +156,15 @@ def satellite_mockup(
         panel_size: each panel's (length, width, thickness) [m].
 
     Raises:
-        ValueError: unknown layout (the message lists them).
+        ValueError: unknown layout (the message lists them), sizes not finite and > 0.
     """
     if layout not in LAYOUTS:
         raise ValueError(f"unknown marker layout {layout!r}; layouts: {', '.join(sorted(LAYOUTS))}")
-    bx, by, bz = bus_size
-    uv = np.array(LAYOUTS[layout]) * marker_span
+    bx, by, bz = _sizes(bus_size, "bus_size")
+    px, py, pz = _sizes(panel_size, "panel_size")
+    uv = np.array(LAYOUTS[layout]) * positive(marker_span, "marker_span")
     markers = np.column_stack([uv, np.full(len(uv), 0.5 * bz)])
     normals = np.tile([0.0, 0.0, 1.0], (len(uv), 1))
-    px, py, pz = panel_size
     boxes = (
         Box((bx, by, bz), pin.SE3.Identity(), (0.78, 0.66, 0.30)),  # gold foil
         Box((px, py, pz), pin.SE3(np.eye(3), np.array([0.5 * bx + 0.5 * px + 0.02, 0, 0])),

@@ -251,6 +251,42 @@ def test_options_with_a_built_law_raise_instead_of_being_dropped(scene: Scenario
         armservo.make_law(armservo.laws.ClassicLaw(), min_markers=4)
 
 
+@pytest.mark.parametrize("law", ["classic", "phase"])
+def test_a_misspelt_keyword_is_named_as_the_servos_not_an_internal_class(scene: Scenario,
+                                                                          law: str) -> None:
+    """Unknown keywords go on to the law: they used to be reported by ``TraceEstimator`` or
+    ``ClassicLaw``'s constructor, which the caller never called."""
+    with pytest.raises(TypeError, match=r"VisualServo got unexpected keyword arguments "
+                                        r"\['max_camera_sped'\]: .* the " + law + " law"):
+        VisualServo(scene.arm, scene.camera, scene.desired_pixels, law=law, max_camera_sped=1.0)
+    with pytest.raises(TypeError, match=r"unknown option 'gird' of the phase law; its options: "
+                                        r"carry, .*, grid, "):
+        armservo.make_law("phase", gird=3)
+    assert {"grid", "window_revolutions"} <= armservo.laws.law_option_names("phase")
+    assert armservo.laws.law_option_names("classic") == {"min_markers", "interaction"}
+
+
+@pytest.mark.parametrize("pixel", [(-1.0, 200.0), (300.0, -0.5), (640.0, 200.0), (300.0, 480.0),
+                                   (2300.0, 2200.0)])
+def test_desired_pixels_outside_the_image_raise(scene: Scenario, pixel: tuple[float, float]) -> None:
+    """They used to be accepted: far outside, every frame's pixels near them were thrown out
+    as absurd and the servo held for ever; just outside, it servoed the markers out of view."""
+    desired = scene.desired_pixels.copy()
+    desired[1] = pixel
+    with pytest.raises(ValueError, match=r"desired_pixels of markers \[1\] lie outside the "
+                                         r"640x480 px image"):
+        VisualServo(scene.arm, scene.camera, desired, law="classic")
+
+
+@pytest.mark.parametrize("dt", [1e-9, 5e-4, 1.5, 100.0])
+def test_a_frame_period_outside_1hz_to_1khz_raises(scene: Scenario, dt: float) -> None:
+    """1 ns used to ask for a 900 GiB trace buffer (MemoryError), 100 s for no frame observed
+    per stop-and-go cycle."""
+    with pytest.raises(ValueError, match=r"dt must lie in \[0.001, 1\] s"):
+        VisualServo(scene.arm, scene.camera, scene.desired_pixels, dt=dt)
+    VisualServo(scene.arm, scene.camera, scene.desired_pixels, dt=1e-3, law="classic")
+
+
 @pytest.mark.parametrize(("law", "kw", "error"), [
     ("phase", {"grid": 0}, ValueError), ("phase", {"grid": -3}, ValueError),
     ("phase", {"grid": 7.5}, TypeError), ("phase", {"min_markers": 5}, ValueError),

@@ -120,3 +120,61 @@ def test_grid_target_puts_k_distinct_markers_on_the_front_face() -> None:
     for bad in (0, -3, 2.5, True, "16"):
         with pytest.raises(ValueError, match="k must be an integer >= 1"):
             grid_target(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"bus_size": (0.2, 0.2)}, ValueError, "bus_size"),
+    ({"bus_size": (0.2, -0.2, 0.2)}, ValueError, "bus_size must be three edges > 0"),
+    ({"panel_size": (0.35, math.nan, 0.01)}, ValueError, "panel_size"),
+    ({"marker_span": "a"}, TypeError, "marker_span must be a number, got the string 'a'"),
+    ({"marker_span": 0.0}, ValueError, "marker_span"),
+])
+def test_satellite_mockup_sizes_are_checked(kwargs: dict, error: type, message: str) -> None:
+    with pytest.raises(error, match=message):
+        satellite_mockup(**kwargs)
+
+
+@pytest.mark.parametrize(("rate", "error"), [("a", TypeError), (np.array([1.0, 2.0]), TypeError),
+                                             (None, TypeError), (math.inf, ValueError)])
+def test_a_spin_rate_must_be_one_finite_number(rate: object, error: type) -> None:
+    with pytest.raises(error, match="rate"):
+        RigidTarget(square_markers(), rate=rate)  # type: ignore[arg-type]
+    assert RigidTarget(square_markers(), rate=np.float32(0.5)).rate == 0.5
+
+
+@pytest.fixture(scope="module")
+def ur5() -> Arm:
+    return Arm.from_robot("ur5")
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"offset_m": (0.2,)}, ValueError, "offset_m"),
+    ({"offset_m": (0.3, 0.2)}, ValueError, "offset_m must be a range"),
+    ({"offset_deg": (-5.0, 10.0)}, ValueError, "offset_deg must be a range"),
+    ({"markers": np.zeros((4, 2))}, ValueError, "markers"),
+    ({"axis_camera": (0.0, 1.0)}, ValueError, "axis_camera"),
+    ({"camera": "cam"}, TypeError, "camera must be an armservo.Camera, got str"),
+    ({"target": "satellite"}, TypeError, "target must be an armservo.target.RigidTarget"),
+    ({"standoff": -1.0}, ValueError, "standoff"),
+    ({"max_tries": 0}, ValueError, "max_tries"),
+])
+def test_make_scenario_names_a_bad_argument(ur5: Arm, kwargs: dict, error: type,
+                                            message: str) -> None:
+    with pytest.raises(error, match=message):
+        make_scenario(ur5, **kwargs)
+
+
+def test_simulate_and_world_name_a_bad_duration_or_noise(ur5: Arm) -> None:
+    from armservo.simulation import simulate
+
+    sc = make_scenario(ur5, rate=0.5)
+    servo, world = sc.servo(law="classic"), sc.world()
+    for duration, message in ((math.nan, "duration must be finite and > 0"),
+                              (0.0, "duration must be finite and > 0"),
+                              (0.01, r"duration \(0.01 s\) is shorter than one frame")):
+        with pytest.raises(ValueError, match=message):
+            simulate(servo, world, sc.q_start, duration)
+    with pytest.raises(TypeError, match="noise_px must be a number"):
+        World(ur5, Camera(), sc.target, noise_px="a")  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"arm must be an armservo.Arm or a robot name, got int"):
+        make_scenario(3)  # type: ignore[arg-type]

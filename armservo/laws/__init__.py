@@ -6,6 +6,7 @@ Each law turns the observations into a task error ``e`` and its interaction matr
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import Any
 
@@ -15,6 +16,7 @@ from armservo.laws.on_ellipse import OnEllipseLaw
 from armservo.laws.paper import PaperLaw
 from armservo.laws.phase import PhaseLaw
 from armservo.laws.trajectory import TrajectoryLaw
+from armservo.traces import TraceEstimator
 
 #: Law constructors by name.
 LAWS: dict[str, Callable[..., ErrorLaw]] = {
@@ -34,13 +36,31 @@ def keeps_traces(name: str) -> bool:
     return isinstance(law, type) and issubclass(law, TrajectoryLaw)
 
 
+def law_option_names(name: str) -> frozenset[str]:
+    """The options the law of that name takes: its constructor's keywords, and for a law that
+    keeps traces (:func:`keeps_traces`) those of :class:`~armservo.traces.TraceEstimator`.
+
+    Raises:
+        ValueError: unknown name.
+    """
+    if name not in LAWS:
+        raise ValueError(f"unknown law {name!r}; known laws: {', '.join(sorted(LAWS))}")
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    own = {p.name for p in inspect.signature(LAWS[name]).parameters.values() if p.kind in kinds}
+    if keeps_traces(name):
+        own |= {p.name for p in inspect.signature(TraceEstimator).parameters.values()
+                if p.kind in kinds} - {"k", "fps"}  # (given by setup)
+    return frozenset(own)
+
+
 def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
     """Law by name, built with ``options`` (or an :class:`ErrorLaw` passed through as it is).
 
     Raises:
         ValueError: unknown name (the message lists the known ones).
-        TypeError: ``name`` neither a string nor an :class:`ErrorLaw`, or options given with an
-            :class:`ErrorLaw` (already built: they would be ignored).
+        TypeError: ``name`` neither a string nor an :class:`ErrorLaw`, an option the law does not
+            take (:func:`law_option_names`), or options given with an :class:`ErrorLaw` (already
+            built: they would be ignored).
     """
     if isinstance(name, ErrorLaw):
         if options:
@@ -49,8 +69,10 @@ def make_law(name: str | ErrorLaw, **options: Any) -> ErrorLaw:
         return name
     if not isinstance(name, str):
         raise TypeError(f"law must be a law name or an ErrorLaw, got {type(name).__name__}")
-    if name not in LAWS:
-        raise ValueError(f"unknown law {name!r}; known laws: {', '.join(sorted(LAWS))}")
+    unknown = sorted(set(options) - law_option_names(name))
+    if unknown:
+        raise TypeError(f"unknown option{'s' * (len(unknown) > 1)} {', '.join(map(repr, unknown))} "
+                        f"of the {name} law; its options: {', '.join(sorted(law_option_names(name)))}")
     return LAWS[name](**options)
 
 
@@ -68,5 +90,6 @@ __all__ = [
     "TrajectoryLaw",
     "inactive",
     "keeps_traces",
+    "law_option_names",
     "make_law",
 ]
