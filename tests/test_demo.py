@@ -226,6 +226,28 @@ def test_a_replay_that_cannot_be_written_after_the_run_fails_the_demo_but_keeps_
         assert (tmp_path / "plots" / "errors.png").is_file() and "errors" in res.outputs
 
 
+def test_a_robot_whose_meshes_cannot_be_found_is_a_usage_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """A copy of the UR5's URDF away from its package: the kinematics load, the meshes do
+    not; the viewer names them and the folders searched, instead of a traceback."""
+    from armservo.robots import resolve_example_robot_data, robots_dir
+
+    src, _ = resolve_example_robot_data("ur_description/urdf/ur5_joint_limited_robot.urdf")
+    robots = tmp_path / "robots"
+    robots.mkdir()
+    (robots / "ur5.urdf").write_text(src.read_text())
+    text = (robots_dir() / "ur5.toml").read_text()
+    (robots / "myur5.toml").write_text(text.replace(
+        "example-robot-data:ur_description/urdf/ur5_joint_limited_robot.urdf", "ur5.urdf"))
+    monkeypatch.setenv("ARMSERVO_ROBOTS_DIR", str(robots))
+    rc, out, err = run_cli(["demo", "--robot", "myur5", "--headless", "--fast", "--duration", "1",
+                            "--record", str(tmp_path / "r.html")], capsys)
+    assert rc == 2, out + err
+    assert re.search(r"^armservo: error: .*ur5\.urdf: cannot load its meshes \(.*base\.dae.*"
+                     r"package_dirs \(searched: ", err), err
+    assert not (tmp_path / "r.html").exists()
+
+
 # ---------------------------------------------------------------------------------- live, in a browser
 class _Lines:
     """Collect a pipe's lines in a thread (so reading never blocks the test)."""
