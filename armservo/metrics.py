@@ -138,6 +138,13 @@ class Metrics:
                 f"|qdot|/max {self.max_qdot_ratio:.2f}, |qddot|/max {self.max_qddot_ratio:.2f}")
 
 
+def _finite_max(a: FloatArray) -> float:
+    """The largest finite entry (0 if none): a non-finite command is counted on its own
+    (``nonfinite_commands``), and must not turn the ratios into NaN, which compares as safe."""
+    finite = a[np.isfinite(a)]
+    return float(finite.max()) if finite.size else 0.0
+
+
 def evaluate(log: SimulationLog, arm: Arm, desired_pose: pin.SE3, target: RigidTarget,
              window_s: float | None = None) -> Metrics:
     """Metrics of a run.
@@ -174,7 +181,7 @@ def evaluate(log: SimulationLog, arm: Arm, desired_pose: pin.SE3, target: RigidT
         max_camera_rate_window_deg=float(np.degrees(np.max(np.linalg.norm(twists[win, 3:], axis=1)))),
         max_qdot_window=float(np.max(np.abs(qd[win]))),
         position_limit_violations=viol,
-        max_qdot_ratio=float(np.max(np.abs(qd) / arm.v_max)),
-        max_qddot_ratio=float(np.max(np.abs(qdd) / arm.a_max)),
+        max_qdot_ratio=_finite_max(np.abs(qd) / arm.v_max),
+        max_qddot_ratio=_finite_max(np.abs(qdd) / arm.a_max),
         nonfinite_commands=int(np.sum(~np.all(np.isfinite(qd), axis=1))),
     )

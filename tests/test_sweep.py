@@ -462,3 +462,29 @@ def test_factor_tables_count_successes_per_value_of_every_varied_factor() -> Non
     assert by["success_by_axis"]["phase/continuous"] == {"z": 0.5}
     with pytest.raises(ValueError, match="unknown factor 'speed'; known: rate, axis"):
         sweep.format_factor_table(summary, "speed")
+
+
+def test_the_summary_adds_up_the_runs_safety_figures() -> None:
+    """Known answers for what the CI subset asserts is zero: a summary that never counted
+    violations or non-finite commands would pass that test too."""
+    import armservo.sweep as sweep
+
+    plan = SweepPlan(robots=("panda",), axes=("z",), rates=(1.0,), noises=(0.0,),
+                     offsets=("near",), laws=("phase", "classic"), modes=("continuous",))
+
+    def rec(law: str, violations: int, nonfinite: int, v: float, a: float) -> RunRecord:
+        metrics = {"convergence_time_s": None, "position_limit_violations": violations,
+                   "nonfinite_commands": nonfinite, "max_qdot_ratio": v, "max_qddot_ratio": a}
+        return RunRecord(Condition("panda", "z", 1.0, 0.0, "near", 1), law, "continuous", 30.0,
+                         False, "unsafe", metrics)  # type: ignore[arg-type]
+
+    records = [rec("phase", 2, 0, 0.7, 0.9), rec("phase", 1, 3, 1.3, 0.4),
+               rec("classic", 0, 0, 0.2, 1.6), rec("classic", 0, 1, 0.5, 0.1)]
+    summary = sweep.summarise(plan, records)
+    phase, classic = summary.cell("phase", "continuous"), summary.cell("classic", "continuous")
+    assert (phase.limit_violations, phase.nonfinite_commands) == (3, 3)
+    assert (phase.max_qdot_ratio, phase.max_qddot_ratio) == (1.3, 0.9)
+    assert (classic.limit_violations, classic.nonfinite_commands) == (0, 1)
+    assert (classic.max_qdot_ratio, classic.max_qddot_ratio) == (0.5, 1.6)
+    assert (summary.limit_violations, summary.nonfinite_commands) == (3, 4)
+    assert phase.reasons == {"unsafe": 2}
