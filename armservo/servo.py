@@ -301,10 +301,8 @@ class VisualServo:
     def _hold(self, t: float, q: FloatArray | None, status: ServoStatus, n_visible: int
               ) -> ServoOutput:
         """A frame the law cannot use: decelerate toward rest within the limits."""
-        if q is None:
-            # No posture known yet: only the acceleration limit applies.
-            a = self.limits.a_max * self.dt
-            qdot = np.clip(np.zeros(self.arm.nv), self._qdot_prev - a, self._qdot_prev + a)
+        if q is None:  # no good frame since the reset: no command was given, the arm is at rest
+            qdot = np.zeros(self.arm.nv)
         else:
             qdot = self.limits.bounds(q, self._qdot_prev, self.dt).rest_command()
         return self._finish(t, q, qdot, status, None, n_visible)

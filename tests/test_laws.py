@@ -167,3 +167,53 @@ def test_phase_law_checks_the_desired_points_against_its_fit() -> None:
                    np.zeros(7))
     with pytest.raises(ValueError, match="desired"):
         PhaseLaw()._task(inp, est, {})
+
+
+def _law_given(estimate: TraceEstimate, monkeypatch: pytest.MonkeyPatch, k: int = 4) -> PhaseLaw:
+    """A phase law whose traces return ``estimate`` on every frame."""
+    law = PhaseLaw()
+    law.setup(k, 30.0)
+    assert law.traces is not None
+    monkeypatch.setattr(law.traces, "push_and_estimate", lambda *a, **kw: estimate)
+    return law
+
+
+DESIRED4 = np.array([[-0.1, -0.1], [0.1, -0.1], [0.1, 0.1], [-0.1, 0.1]])
+
+
+def _input(xy: np.ndarray) -> LawInput:
+    return LawInput(1.0, xy, DESIRED4, 0.4, pin.SE3.Identity(), np.zeros(7))
+
+
+@pytest.mark.parametrize(("trace", "law_status"), [
+    (TraceStatus.WAITING, LawStatus.WAITING_FOR_TRACES),
+    (TraceStatus.TOO_FEW, LawStatus.TOO_FEW_MARKERS),
+    (TraceStatus.ALIASED, LawStatus.ALIASED),
+])
+def test_a_trace_status_that_gives_no_task_is_the_laws_reason(
+        monkeypatch: pytest.MonkeyPatch, trace: TraceStatus, law_status: LawStatus) -> None:
+    est = TraceEstimate(trace, None, 0.0, np.zeros(4, dtype=bool), 10, 0.3)
+    out = _law_given(est, monkeypatch).compute(_input(DESIRED4 + 0.01))
+    assert out.status is law_status and not out.active
+    assert out.info["trace_status"] == trace.value
+
+
+@pytest.mark.parametrize("trusted", [2, 3])
+def test_a_still_target_needs_min_markers_of_means_or_observations(
+        monkeypatch: pytest.MonkeyPatch, trusted: int) -> None:
+    """Classic IBVS on the still traces' means (where trusted) or the frame's points: with
+    fewer usable points than ``min_markers`` (3) it holds, as the classic law does."""
+    from armservo.fits import static_fit
+
+    means = DESIRED4 + 0.02
+    fit = static_fit(np.arange(5.0), np.repeat(means[:, None, :], 5, axis=1))
+    valid = np.arange(4) < trusted
+    est = TraceEstimate(TraceStatus.STILL, fit, 0.0, valid, 5, 4.0)
+    xy = np.full((4, 2), np.nan)  # (this frame sees nothing: the means alone)
+    out = _law_given(est, monkeypatch).compute(_input(xy))
+    if trusted < 3:
+        assert out.status is LawStatus.TOO_FEW_MARKERS and not out.active
+    else:
+        assert out.status is LawStatus.STILL_TARGET and out.active
+        np.testing.assert_allclose(out.features[:3], means[:3])
+        assert out.error.shape == (6,)  # (3 markers x 2)

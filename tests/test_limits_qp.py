@@ -575,9 +575,11 @@ def test_interior_shortcut_leaves_non_convex_problems_to_the_backend() -> None:
     assert res.detail != INTERIOR
     assert res.status is QPStatus.SOLVED
     np.testing.assert_allclose(res.qdot, [-0.5, 0.0], atol=1e-6)
-    res = QPSolver(2).solve(-np.eye(2), np.zeros(2), box)
-    assert res.detail != INTERIOR
-    assert np.all(np.isfinite(res.qdot)) and np.all(np.abs(res.qdot) <= 1.0)
+    # indefinite: no minimum at all; the backend refuses it and the command is the rest one
+    rest_box = VelocityBounds(np.array([0.2, -1.0]), np.ones(2))
+    res = QPSolver(2).solve(-np.eye(2), np.zeros(2), rest_box)
+    assert res.detail != INTERIOR and res.status is QPStatus.FAILED
+    np.testing.assert_array_equal(res.qdot, rest_box.rest_command())
 
 
 @pytest.mark.parametrize("solver", SOLVERS)
@@ -616,7 +618,7 @@ def test_non_finite_cost_fails_safely() -> None:
     bounds = VelocityBounds(np.array([0.2, -1.0]), np.array([1.0, 1.0]))
     for H, g in [(np.full((2, 2), np.nan), np.zeros(2)), (np.eye(2), np.array([np.inf, 0.0]))]:
         res = QPSolver(2).solve(H, g, bounds)
-        assert res.status is QPStatus.FAILED
+        assert res.status is QPStatus.FAILED and res.detail == "non-finite cost"
         np.testing.assert_array_equal(res.qdot, [0.2, 0.0])
 
 

@@ -475,8 +475,19 @@ def test_edge_on_traces_never_give_nan(target: str) -> None:
             assert np.all(np.isfinite(pred))
     if target == "satellite":
         assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
-    else:
-        print(f"\ncollinear edge-on: {Counter(log.status)} {m.summary()}")
+        return
+    # Collinear: the markers are seen a part of each turn, their traces edge-on lines, so the
+    # servo acts in bursts (139 of these 480 ticks; in 40 s it came from 180 to 38 mm) and
+    # holds between them: every hold brakes straight to rest at the acceleration limit.
+    ok = np.array(log.status) == "ok"
+    assert 0.1 < ok.mean() < 0.6, Counter(log.status)
+    a_dt = scene().arm.a_max * log.dt
+    starts = np.flatnonzero(~ok[1:] & ok[:-1]) + 1
+    for i0 in starts:
+        i1 = i0 + int(np.argmax(ok[i0:])) if ok[i0:].any() else len(ok)
+        decelerates_to_rest(log.qdot[i0 - 1:i1], a_dt)
+    long_holds = [i0 for i0 in starts if not ok[i0:i0 + 40].any() and i0 + 40 <= len(ok)]
+    assert long_holds and all(np.all(log.qdot[i0 + 39] == 0.0) for i0 in long_holds)
 
 
 def _simulate(q0: FloatArray, duration: float, sc: Scenario | None = None, **kw: Any
@@ -502,6 +513,25 @@ def test_start_at_and_beyond_the_joint_limits() -> None:
     assert np.all(q_all[1:] >= arm.q_min - TOL) and np.all(q_all[1:] <= arm.q_max + TOL)
     assert log.qdot[0, 3] >= 0.0 and log.qdot[0, 5] <= 0.0
     assert m.translation_error_mm <= 5.0 and m.rotation_error_deg <= 0.5
+
+
+def test_bad_joints_brake_within_the_last_good_postures_bounds() -> None:
+    """NaN joints after a frame beyond a limit: the hold is the rest command of the last good
+    posture's bounds, which bring that joint back, not merely the stop the acceleration
+    limit allows (the same far from every limit, which is all the random frames test)."""
+    sc = scene()
+    arm, servo, world = sc.arm, sc.servo(law="classic"), sc.world()
+    q = sc.q_start.copy()
+    q[6] = arm.q_max[6] + 1e-3  # beyond: the bounds ask it back
+    out = servo.step(0.0, q, world.observe(0.0, q))
+    assert out.qdot[6] < 0.0
+    expected = servo.bounds(q).rest_command()  # (the bounds after that command)
+    held = servo.step(servo.dt, np.full(arm.nq, np.nan), world.observe(servo.dt, q))
+    assert held.status is ServoStatus.BAD_JOINTS
+    np.testing.assert_array_equal(held.qdot, expected)
+    a_dt = arm.a_max * servo.dt
+    assert held.qdot[6] < 0.0 and held.qdot[6] < min(0.0, out.qdot[6] + a_dt[6])
+    assert np.all(np.abs(held.qdot - out.qdot) <= a_dt + 1e-12)
 
 
 def test_start_at_the_wrist_singularity() -> None:

@@ -147,3 +147,25 @@ def test_at_two_rad_per_s_the_cycles_fit_more_than_a_short_arc() -> None:
         results[frames] = m
     assert results[None].convergence_time_s < 15.0 and results[None].translation_error_mm < 5.0
     assert results[30].translation_error_mm > 20.0
+
+
+def test_each_cycle_observes_observe_frames_at_rest_then_moves(panda: Arm) -> None:
+    """The servo hands the law frames only once the arm is at rest (the previous command all
+    zero), clears the samples when a rest begins, and fits after ``observe_frames`` of them."""
+    sc = near_scenario(panda)
+    servo = VisualServo(sc.arm, sc.camera, sc.desired_pixels, depth=sc.standoff, law="classic",
+                        mode="stop_and_go", observe_frames=12)
+    calls: list[tuple[str, bool]] = []
+    law = servo.law
+    for name in ("observe", "compute", "clear_samples"):
+        def spy(*a: object, _name: str = name, _fn: object = getattr(law, name)) -> object:
+            calls.append((_name, bool(np.all(servo.last_command == 0.0))))
+            return _fn(*a)  # type: ignore[operator]
+        setattr(law, name, spy)
+    log = simulate(servo, sc.world(), sc.q_start, 8.0)
+    assert len(moves(log)) >= 3
+    assert all(at_rest for _, at_rest in calls), "the law was given a frame while moving"
+    cycles = "".join({"clear_samples": "c", "observe": "o", "compute": "f"}[n] for n, _ in calls)
+    # every cycle: clear, 11 observed frames, the fit on the 12th (the run may end mid-cycle)
+    full = cycles.split("c")[1:-1]
+    assert len(full) >= 2 and set(full) == {"o" * 11 + "f"}, cycles
