@@ -89,6 +89,15 @@ def place_target(desired_pose: pin.SE3, markers: FloatArray, standoff: float) ->
     return desired_pose * pin.SE3(np.eye(3), np.array([0.0, 0.0, depth_body])) * _FACING
 
 
+def _range(value: ArrayLike, name: str) -> tuple[float, float]:
+    """``(low, high)`` with ``0 <= low <= high``, or a ValueError naming ``name``."""
+    lo, hi = as_vector(value, 2, name)
+    if not 0 <= lo <= hi:
+        raise ValueError(f"{name} must be a range (low, high) with 0 <= low <= high, got "
+                         f"{tuple(np.asarray(value).tolist())}")
+    return float(lo), float(hi)
+
+
 def make_scenario(
     arm: Arm | str,
     *,
@@ -139,14 +148,7 @@ def make_scenario(
     if target is not None and not isinstance(target, RigidTarget):
         raise TypeError(f"target must be an armservo.target.RigidTarget, got {type(target).__name__}")
     standoff = positive(standoff, "standoff")
-    ranges = []
-    for name, rng_ in (("offset_m", offset_m), ("offset_deg", offset_deg)):
-        lo, hi = as_vector(rng_, 2, name)
-        if not 0 <= lo <= hi:
-            raise ValueError(f"{name} must be a range (low, high) with 0 <= low <= high, "
-                             f"got {tuple(rng_)}")
-        ranges.append((float(lo), float(hi)))
-    offset_m, offset_deg = ranges[0], ranges[1]
+    offset_m, offset_deg = _range(offset_m, "offset_m"), _range(offset_deg, "offset_deg")
     max_tries = count(max_tries, "max_tries")
     q_des = arm.q_home.copy() if q_desired is None else arm.check_q(q_desired)
     T_des = arm.camera_pose(q_des)
