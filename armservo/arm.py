@@ -12,6 +12,7 @@ import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
@@ -44,6 +45,15 @@ def _set_locked(full: pin.Model, jid: int, position: float, q_ref: FloatArray) -
         q_ref[j.idx_q:j.idx_q + 2] = math.cos(position), math.sin(position)
     else:
         q_ref[j.idx_q] = position
+
+
+def _mimic_joints(urdf: Path) -> list[str]:
+    """Names of the URDF's joints that mimic another (``<joint><mimic joint=.../></joint>``)."""
+    try:
+        root = ElementTree.parse(urdf).getroot()
+    except ElementTree.ParseError:
+        return []  # (Pinocchio parsed it: a dialect ElementTree does not read, no check)
+    return [str(j.get("name")) for j in root.iter("joint") if j.find("mimic") is not None]
 
 
 def _frame_id(model: pin.Model, name: str, where: str) -> int:
@@ -159,9 +169,10 @@ class Arm:
             FileNotFoundError: no such URDF.
             TypeError: an argument of the wrong type (a string for ``locked_joints``...).
             ValueError: a joint or frame name that the URDF does not have (the message lists
-                those it has); continuous joints not locked, a floating joint, no joint left;
-                a camera on a frame no joint moves, a mount that is not a rigid motion; limits
-                of the wrong size or sign, inverted, or a locked position outside them.
+                those it has); continuous or mimic joints not locked, a floating joint, no
+                joint left; a camera on a frame no joint moves, a mount that is not a rigid
+                motion; limits of the wrong size or sign, inverted, or a locked position
+                outside them.
         """
         path = Path(urdf_path)
         if not path.is_file():
@@ -217,6 +228,10 @@ class Arm:
             raise ValueError(f"{path}: Pinocchio cannot lock joints {sorted(locked)} of this URDF "
                              f"(rename what the message names): {exc}") from None
 
+        mimics = sorted(set(_mimic_joints(path)) - set(locked))
+        if mimics:
+            raise ValueError(f"{path}: joints {mimics} mimic others (URDF <mimic>), which "
+                             "Pinocchio builds as joints of their own: lock them (locked_joints)")
         unsupported = [f"{model.names[i]} ({model.joints[i].shortname()})"
                        for i in range(1, model.njoints) if model.joints[i].nq != model.joints[i].nv]
         if unsupported:

@@ -231,3 +231,14 @@ def test_robot_files_with_odd_joints_are_config_errors(tmp_path: Path) -> None:
                                       'q_home = []\n[camera]\nparent = "tool0"\n')
     with pytest.raises(RobotConfigError, match=r"zero.toml: .*no joint is left"):
         Arm.from_robot(str(robots / "zero.toml"))
+
+
+def test_a_mimic_joint_must_be_locked() -> None:
+    """The Panda's second finger mimics the first; Pinocchio would servo it as a joint of its
+    own (nv = 9)."""
+    path, dirs = resolve_example_robot_data("panda_description/urdf/panda.urdf")
+    with pytest.raises(ValueError, match=r"\['panda_finger_joint2'\] mimic others"):
+        Arm.from_urdf(path, package_dirs=dirs, camera_parent="panda_hand")
+    arm = Arm.from_urdf(path, package_dirs=dirs, camera_parent="panda_hand",
+                        locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    assert arm.nv == 7
