@@ -155,6 +155,26 @@ def test_estimator_reports_a_still_target() -> None:
     np.testing.assert_allclose(out.fit.predict(0.0)[:, 0, :], project(pts, cam), atol=1e-3)
 
 
+@pytest.mark.parametrize(("rms", "stays"), [(1.5, True), (4.0, False)])
+def test_a_still_target_stays_still_through_a_wobble_under_twice_the_tolerance(
+        rms: float, stays: bool) -> None:
+    """Hysteresis: found still, a target leaves "still" only on twice the spread that entering
+    it allows (``still_tol``), so that a slow wobble of the estimate (not white: the whiteness
+    test does not pass it) does not toggle it; a larger one does leave it."""
+    est = TraceEstimator(3, FPS)
+    cam = pin.SE3.Identity()
+    pts = project(circle_points(np.zeros(1), 0.0)[0], cam)
+    statuses = []
+    for i in range(240):
+        t = i / FPS
+        # a 0.5 Hz wobble along x of RMS rms x still_tol, after 90 frames at rest
+        wobble = 0.0 if i < 90 else rms * est.still_tol * math.sqrt(2) * math.sin(math.pi * t)
+        est.push(t, pts + np.array([wobble, 0.0]), cam)
+        statuses.append(est.estimate(cam, 0.5).status)
+    assert statuses[89] is TraceStatus.STILL
+    assert all(s is TraceStatus.STILL for s in statuses[89:]) is stays, statuses[89:]
+
+
 def test_estimator_flags_motion_at_the_nyquist_limit() -> None:
     est = TraceEstimator(3, FPS)
     cam = pin.SE3.Identity()
