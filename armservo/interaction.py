@@ -10,6 +10,8 @@ Convention (DESIGN §1): camera twist ``v_c = (v, w)`` (linear first) in the cam
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,10 +27,24 @@ def point_interaction(xy: ArrayLike, depth: ArrayLike) -> NDArray[np.float64]:
     Returns:
         (2k, 6) matrix, rows ordered ``x_1, y_1, x_2, y_2, ...``; ``ṡ = L v_c`` with
         ``v_c`` in [m/s, rad/s] and ``ṡ`` in [1/s].
+
+    Raises:
+        ValueError: xy not (k, 2), depth not a scalar or (k,), or not finite and > 0.
     """
-    p = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    p = np.asarray(xy, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"xy must have shape (k, 2), got {p.shape}")
     z = np.asarray(depth, dtype=np.float64)
-    inv_z = 1.0 / (np.broadcast_to(z, p.shape[:1]) if z.ndim else np.full(p.shape[0], z))
+    if z.ndim == 0:
+        if not 0.0 < float(z) < math.inf:  # (NaN fails)
+            raise ValueError(f"depth must be finite and > 0 [m], got {float(z)!r}")
+        inv_z = np.full(p.shape[0], 1.0 / float(z))
+    else:
+        if z.shape != p.shape[:1]:
+            raise ValueError(f"depth must be a scalar or of shape ({p.shape[0]},), got {z.shape}")
+        if not (np.all(z > 0.0) and np.all(np.isfinite(z))):
+            raise ValueError("depth must be finite and > 0 [m]")
+        inv_z = 1.0 / z
     L = np.empty((2 * p.shape[0], 6))
     point_rows(p, inv_z, L)
     return L

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from armservo._frozen import frozen
-from armservo._validate import nonnegative, positive
+from armservo._validate import as_vector, nonnegative, positive
 
 FloatArray = NDArray[np.float64]
 
@@ -85,6 +85,9 @@ class JointLimits:
             raise ValueError(f"position_gain must be in (0, 1], got {position_gain!r}")
         margin = nonnegative(position_margin, "position_margin")
         self.q_min = np.asarray(q_min, dtype=float)
+        if self.q_min.ndim != 1 or self.q_min.size == 0:
+            raise ValueError(f"q_min must be a vector (n,) of joint limits, got shape "
+                             f"{self.q_min.shape}")
         self.q_max = np.asarray(q_max, dtype=float)
         self.v_max = np.asarray(v_max, dtype=float) * scale
         self.a_max = np.asarray(a_max, dtype=float)
@@ -110,12 +113,13 @@ class JointLimits:
             q: joint positions (n,) [rad].
             qdot_prev: the command applied over the last tick (n,) [rad/s].
             dt: tick length [s].
+
+        Raises:
+            ValueError / TypeError: q or qdot_prev not finite (n,) vectors, dt not finite > 0.
         """
-        q, qd = np.asarray(q, dtype=float), np.asarray(qdot_prev, dtype=float)
-        if q.shape != self.q_min.shape or qd.shape != self.q_min.shape:
-            raise ValueError(f"q and qdot_prev must have shape {self.q_min.shape}, got {q.shape} "
-                             f"and {qd.shape}")
-        return self._bounds(q, qd, float(dt))
+        n = self.q_min.shape[0]
+        return self._bounds(as_vector(q, n, "q"), as_vector(qdot_prev, n, "qdot_prev"),
+                            positive(dt, "dt"))
 
     def _bounds(self, q: FloatArray, qdot_prev: FloatArray, dt: float) -> VelocityBounds:
         """:meth:`bounds` of float arrays of the joints' shape (checked by the caller: the

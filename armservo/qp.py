@@ -26,7 +26,7 @@ from scipy.optimize import lsq_linear
 
 from armservo._frozen import frozen
 from armservo._linalg import cholesky_lower, gram, spd_solve, symmetric_eigh
-from armservo._validate import all_finite, check_shape
+from armservo._validate import all_finite, check_shape, count, positive
 from armservo.limits import VelocityBounds, is_box, within_bounds
 
 FloatArray = NDArray[np.float64]
@@ -268,9 +268,9 @@ class QPSolver:
         available = available_solvers()
         if solver not in available:
             raise ValueError(f"unknown QP solver {solver!r}; available: {', '.join(available)}")
-        self.n = int(n)
+        self.n = count(n, "n")
         self.solver = solver
-        self.eps = float(eps)
+        self.eps = positive(eps, "eps")
         self.interior = bool(interior)
         self._osqp: osqp.OSQP | None = None
         rows, cols = np.triu_indices(self.n)
@@ -378,7 +378,13 @@ class QPSolver:
                 of H or g, NaN included, give a FAILED result and the rest command instead)."""
         H = np.asarray(H, dtype=float)
         g = np.asarray(g, dtype=float)
+        if not isinstance(bounds, VelocityBounds):
+            raise TypeError(f"bounds must be a VelocityBounds, got {type(bounds).__name__}")
         lb, ub = bounds.lb, bounds.ub
+        if not (type(lb) is np.ndarray and lb.dtype == np.float64 and type(ub) is np.ndarray
+                and ub.dtype == np.float64):  # (integer bounds made an integer command)
+            bounds = VelocityBounds(np.asarray(lb, dtype=float), np.asarray(ub, dtype=float))
+            lb, ub = bounds.lb, bounds.ub
         n = self.n
         # (the Cholesky and the backends' compiled pre- and post-processing do not check
         # their indices)

@@ -204,3 +204,17 @@ def test_pixel_jacobian_is_interaction_times_camera_jacobian(
             fd[:, j] = d.ravel()
         assert np.max(np.abs(fd)) > 10.0  # px/rad: the joints do move the image
         np.testing.assert_allclose(predicted, fd, rtol=1e-5, atol=1e-4)
+
+
+@pytest.mark.parametrize(("xy", "depth", "message"), [
+    (np.zeros((4, 3)), 0.5, r"xy must have shape \(k, 2\), got \(4, 3\)"),
+    (np.zeros(2), 0.5, r"xy must have shape \(k, 2\), got \(2,\)"),
+    (np.zeros((1, 2)), 0.0, "depth must be finite and > 0"),
+    (np.zeros((1, 2)), np.nan, "depth must be finite and > 0"),
+    (np.zeros((2, 2)), [0.5, -0.5], "depth must be finite and > 0"),
+    (np.zeros((3, 2)), [1.0, 2.0], r"depth must be a scalar or of shape \(3,\), got \(2,\)"),
+])
+def test_point_interaction_checks_its_arguments(xy: object, depth: object, message: str) -> None:
+    """A (4, 3) array was read as 6 points, a zero depth gave infinite rows."""
+    with pytest.raises(ValueError, match=message):
+        point_interaction(xy, depth)  # type: ignore[arg-type]

@@ -851,13 +851,55 @@ def test_interaction_cost_is_the_task_cost_of_the_composed_task(m: int, rank: in
     assert nullspace(J).shape == (7 - rank, 7)
 
 
+@pytest.mark.parametrize(("q", "qdot", "dt", "message"), [
+    ([np.nan, 0.0, 0.0], [0.0] * 3, 1 / 30, "q must be finite"),
+    ([0.0] * 3, [np.nan, 0.0, 0.0], 1 / 30, "qdot_prev must be finite"),
+    ([0.0] * 3, [0.0] * 3, math.nan, "dt must be finite and > 0"),
+    ([0.0] * 3, [0.0] * 3, -1 / 30, "dt must be finite and > 0"),
+])
+def test_bounds_of_non_finite_inputs_or_a_bad_tick_raise(q: list[float], qdot: list[float],
+                                                          dt: float, message: str) -> None:
+    """They gave NaN bounds, or dropped the acceleration limit (a NaN previous command), or
+    forced motion (a negative tick)."""
+    limits = JointLimits(-np.ones(3), np.ones(3), np.ones(3), np.ones(3))
+    with pytest.raises(ValueError, match=message):
+        limits.bounds(q, qdot, dt)
+
+
+@pytest.mark.parametrize("shape", [(), (2, 3), (0,)])
+def test_joint_limits_must_be_vectors(shape: tuple[int, ...]) -> None:
+    with pytest.raises(ValueError, match="q_min must be a vector"):
+        JointLimits(-np.ones(shape), np.ones(shape), np.ones(shape), np.ones(shape))
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_integer_bounds_give_the_float_answer(solver: str) -> None:
+    """Integer bounds made an integer command: [0, 0, 0] marked solved for [-1, 0.5, -0.2]."""
+    res = QPSolver(3, solver).solve(np.eye(3), np.array([5.0, -0.5, 0.2]),
+                                    VelocityBounds(np.array([-1, -1, -1]), np.array([1, 1, 1])))
+    assert res.status is QPStatus.SOLVED
+    np.testing.assert_allclose(res.qdot, [-1.0, 0.5, -0.2], atol=1e-6)
+    with pytest.raises(TypeError, match="bounds must be a VelocityBounds, got tuple"):
+        QPSolver(3, solver).solve(np.eye(3), np.zeros(3), (-np.ones(3), np.ones(3)))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("kwargs", "error"), [({"eps": 0.0}, ValueError), ({"eps": -1.0}, ValueError),
+                                               ({"eps": math.nan}, ValueError), ({"n": 2.7}, TypeError),
+                                               ({"n": 0}, ValueError)])
+def test_qp_solver_settings_are_checked(kwargs: dict[str, float], error: type) -> None:
+    """eps <= 0 failed every solve (the arm only ever decelerated), NaN ran OSQP to its
+    iteration limit every tick; n = 2.7 became 2."""
+    with pytest.raises(error, match=next(iter(kwargs))):
+        QPSolver(**{"n": 3, **kwargs})  # type: ignore[arg-type]
+
+
 def test_wrong_shapes_raise_naming_the_argument() -> None:
     """Bounds and cost are compiled loops that do not check their indices: shapes are checked
     first."""
     limits = JointLimits(-np.ones(3), np.ones(3), np.ones(3), np.ones(3))
-    with pytest.raises(ValueError, match="q and qdot_prev"):
+    with pytest.raises(ValueError, match=r"q must have shape \(3,\)"):
         limits.bounds(np.zeros(2), np.zeros(3), 0.01)
-    with pytest.raises(ValueError, match="q and qdot_prev"):
+    with pytest.raises(ValueError, match=r"qdot_prev must have shape \(3,\)"):
         limits.bounds(np.zeros(3), np.zeros(4), 0.01)
     J, e = np.ones((4, 3)), np.ones(4)
     with pytest.raises(ValueError, match="e must"):
