@@ -326,18 +326,33 @@ class RunRecord:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> RunRecord:
-        """Inverse of :meth:`as_dict` (null back to NaN)."""
+        """Inverse of :meth:`as_dict` (null back to NaN).
+
+        Raises:
+            ValueError / KeyError / TypeError: not a record (a line cut short or edited): a
+                field missing or of the wrong kind, metrics neither empty (a run that raised)
+                nor complete.
+        """
+        if not isinstance(d.get("success"), bool):
+            raise ValueError(f"'success' must be true or false, got {d.get('success')!r}")
+        metrics = d["metrics"]
+        if not isinstance(metrics, dict) or (metrics and not set(metrics) >= _METRICS):
+            raise ValueError(f"'metrics' must be empty or hold {sorted(_METRICS)}")
         c = d["condition"]
         cond = Condition(str(c["robot"]), str(c["axis"]), float(c["rate"]), float(c["noise"]),
                          str(c["offset"]), int(c["seed"]),
                          int(c.get("markers", SATELLITE_MARKERS)))  # (older records: none)
         nan = math.nan
-        return cls(cond, str(d["law"]), str(d["mode"]), float(d["duration"]), bool(d["success"]),
+        return cls(cond, str(d["law"]), str(d["mode"]), float(d["duration"]), d["success"],
                    str(d["reason"]),
-                   {k: nan if v is None else float(v) for k, v in d["metrics"].items()},
+                   {k: nan if v is None else float(v) for k, v in metrics.items()},
                    tuple(nan if v is None else float(v) for v in d["start_offset"]),  # type: ignore[arg-type]
                    {k: int(v) for k, v in d["statuses"].items()}, str(d["final_status"]),
                    float(d["wall_s"]), str(d.get("detail", "")), int(d.get("version", 1)))
+
+
+#: The metrics a record of a run that finished holds (:class:`~armservo.metrics.Metrics`).
+_METRICS = frozenset(Metrics.__dataclass_fields__)
 
 
 def run_key(cond: Condition, law: str, mode: str) -> str:
@@ -441,17 +456,21 @@ def run_one(cond: Condition, law: str, mode: str, duration: float) -> RunRecord:
 
 def load_records(path: Path) -> tuple[dict[str, RunRecord], int]:
     """The records of ``runs.jsonl`` by key, and the number of unreadable lines skipped (a line
-    cut short when a sweep was killed mid-write)."""
+    cut short when a sweep was killed mid-write, or edited into something that is no record;
+    their runs are run again)."""
     records: dict[str, RunRecord] = {}
     bad = 0
     if not path.exists():
         return records, bad
-    for line in path.read_text().splitlines():
-        if not line.strip():
+    for raw in path.read_bytes().splitlines():
+        if not raw.strip():
             continue
-        try:
-            r = RunRecord.from_dict(json.loads(line))
-        except (ValueError, KeyError, TypeError):
+        try:  # (UnicodeDecodeError is a ValueError; a pathologically nested line, RecursionError)
+            d = json.loads(raw.decode("utf-8"))
+            if not isinstance(d, dict):
+                raise TypeError("not a record")
+            r = RunRecord.from_dict(d)
+        except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
             bad += 1
             continue
         records[r.key] = r

@@ -488,3 +488,27 @@ def test_the_summary_adds_up_the_runs_safety_figures() -> None:
     assert (classic.max_qdot_ratio, classic.max_qddot_ratio) == (0.5, 1.6)
     assert (summary.limit_violations, summary.nonfinite_commands) == (3, 4)
     assert phase.reasons == {"unsafe": 2}
+
+
+def test_records_edited_into_no_records_are_skipped_as_unreadable(tmp_path: Path) -> None:
+    """Each line is a published record changed one way; each used to crash the resume
+    (AttributeError, UnicodeDecodeError for the whole file, RecursionError) or the summary
+    after every run (KeyError), or to count a failure as a success ("false")."""
+    published = (Path(__file__).parents[1] / "docs" / "sweep" / "runs.jsonl").read_text()
+    good = json.loads(published.splitlines()[0])
+    assert good["metrics"] and good["success"] in (True, False)
+
+    def edited(**change: Any) -> str:
+        return json.dumps({**good, **change})
+
+    no_time = {k: v for k, v in good["metrics"].items() if k != "convergence_time_s"}
+    lines = [edited(metrics=[1, 2]), edited(metrics=no_time), edited(success="false"),
+             "[" * 100_000, json.dumps([good]), json.dumps(good)]
+    path = tmp_path / "runs.jsonl"
+    path.write_bytes("\n".join(lines).encode() + b"\n\xff\xfe not utf-8\n")
+    records, bad = load_records(path)
+    assert bad == 6 and len(records) == 1
+    assert next(iter(records.values())) == RunRecord.from_dict(good)
+    error_run = edited(metrics={}, success=False, reason="error")
+    path.write_text(error_run + "\n")
+    assert load_records(path)[1] == 0  # a run that raised has no metrics: still a record
