@@ -62,9 +62,11 @@ import armservo.servo as servo_mod
 import armservo.traces as traces_mod
 from armservo._blas import single_threaded_blas
 from armservo._io import json_safe
+from armservo._validate import count, nonnegative, positive
 from armservo.arm import CAMERA_FRAME, Arm
 from armservo.laws import LAWS, keeps_traces
 from armservo.qp import INTERIOR, QPResult, QPSolver, QPStatus, available_solvers
+from armservo.robots import check_robot_name
 from armservo.scenario import make_scenario
 from armservo.target import grid_target
 from armservo.warmup import warm_up
@@ -132,6 +134,16 @@ class BenchCase:
             raise ValueError(f"unknown regime {self.regime!r}; known: {', '.join(REGIMES)}")
         if self.law not in LAWS:
             raise ValueError(f"unknown law {self.law!r}; known laws: {', '.join(sorted(LAWS))}")
+        # (checked here, not when the case's turn comes, minutes into a benchmark)
+        check_robot_name(self.robot)
+        count(self.markers, "markers", minimum=3)
+        positive(self.window_revolutions, "window_revolutions")
+        if not isinstance(self.carry, bool):
+            raise TypeError(f"carry must be True or False, got {self.carry!r}")
+        installed = available_solvers()
+        if self.solver not in installed:
+            raise ValueError(f"QP solver {self.solver!r} is not installed; installed: "
+                             f"{', '.join(installed)}")
 
     @property
     def traces(self) -> bool:
@@ -813,6 +825,22 @@ def format_report(report: BenchReport) -> str:
     return "\n\n".join(parts)
 
 
+def prepare_json(path: str | Path) -> Path:
+    """``path`` as a JSON file that can be written: its folders made, the file touched (so
+    that a bad path fails before the benchmark, not after it).
+
+    Raises:
+        ValueError: ``path`` is a folder.
+        OSError: it cannot be written.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"{p} is a folder; give a file name for the JSON")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.touch()
+    return p
+
+
 def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | None = None,
               progress: Callable[[BenchResult], None] | None = None, *, pink: bool = True,
               pink_progress: Callable[[PinkResult], None] | None = None,
@@ -839,7 +867,17 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
     Both sides run with one BLAS thread (:mod:`armservo._blas`), as the commands do. The
     servo's kernels are loaded first (:func:`armservo.warmup.warm_up`, 1-3 s once cached):
     without it the first case's first ticks carried the loading, 30-100 ms each.
+
+    Raises:
+        ValueError / TypeError / OSError: ``ticks``, ``pink_warmup`` or ``idle_s`` out of
+            range, or a ``json_path`` that cannot be written (:func:`prepare_json`; all checked
+            before any case runs).
     """
+    ticks = count(ticks, "ticks")
+    pink_warmup = count(pink_warmup, "pink_warmup", minimum=0)
+    idle_s = nonnegative(idle_s, "idle_s")
+    if json_path is not None:
+        json_path = prepare_json(json_path)
     notes = list(skipped)
     warm_up()
     references: dict[tuple[str, str], tuple[PinkReference, PinkReference]] = {}

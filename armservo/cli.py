@@ -179,6 +179,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         BenchResult,
         PinkResult,
         format_report,
+        prepare_json,
         run_bench,
         split_solvers,
     )
@@ -205,13 +206,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if not solvers:
         raise UsageError(f"no requested QP solver is installed: {'; '.join(skipped)}")
     if args.json is not None:
-        if args.json.is_dir():
-            raise UsageError(f"--json {args.json} is a directory; give a file name")
         try:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.touch()
-        except OSError as exc:
-            raise UsageError(f"cannot write {args.json}: {exc}") from None
+            prepare_json(args.json)
+        except (ValueError, OSError) as exc:
+            raise UsageError(f"--json: {exc}") from None
     for note in skipped:
         print(f"armservo bench: {note}", file=sys.stderr)
     cases = [BenchCase(r, m, w, s, g, args.carry, law) for law in args.laws for r in args.robots

@@ -8,6 +8,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import qpsolvers
@@ -450,3 +451,43 @@ def test_idle_sleeps_before_every_timed_tick_of_both_sides(monkeypatch: pytest.M
     sleeps.clear()
     run_bench([BenchCase("panda", markers=4, regime="approach")], ticks=3, pink=False)
     assert sleeps == []  # (0: back to back)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"robot": "nao"}, ValueError, "unknown robot 'nao'"),
+    ({"markers": 2}, ValueError, "markers"),
+    ({"markers": 2.5}, TypeError, "markers"),
+    ({"window_revolutions": 0.0}, ValueError, "window_revolutions"),
+    ({"window_revolutions": math.inf}, ValueError, "window_revolutions"),
+    ({"carry": "no"}, TypeError, "carry must be True or False"),
+    ({"solver": "nosuch"}, ValueError, "QP solver 'nosuch' is not installed"),
+])
+def test_a_bad_case_is_refused_when_it_is_made(kwargs: dict[str, Any], error: type,
+                                               message: str) -> None:
+    """Not when its turn comes minutes into the benchmark (``carry="no"`` ran with the carry
+    on and the table said "yes")."""
+    with pytest.raises(error, match=message):
+        BenchCase(**kwargs)
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"ticks": 0}, ValueError, "ticks"),
+    ({"idle_s": -1.0}, ValueError, "idle_s"),
+    ({"json_path": "DIR"}, ValueError, "is a folder; give a file name"),
+])
+def test_run_bench_refuses_bad_settings_before_any_case(
+        kwargs: dict[str, Any], error: type, message: str, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    ran: list[object] = []
+    monkeypatch.setattr(bench_mod, "warm_up", lambda: ran.append("warm_up"))
+    if kwargs.get("json_path") == "DIR":
+        kwargs["json_path"] = str(tmp_path)
+    with pytest.raises(error, match=message):
+        run_bench([BenchCase()], pink=False, **kwargs)
+    assert not ran
+
+
+def test_run_bench_takes_a_json_path_as_a_string(tmp_path: Path) -> None:
+    path = tmp_path / "sub" / "b.json"
+    run_bench([BenchCase(regime="goal")], ticks=3, pink=False, json_path=str(path))
+    assert json.loads(path.read_text())["ticks"] == 3
