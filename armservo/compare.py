@@ -25,6 +25,7 @@ from typing import Any
 
 from armservo._blas import single_threaded_blas
 from armservo._io import check_out_dir, json_safe, mp_context
+from armservo._validate import count
 from armservo.laws import LAWS
 from armservo.metrics import Metrics
 from armservo.robots import check_robot_name
@@ -167,7 +168,8 @@ def _run_law(robot: str, axis: str, rate: float, noise: float, duration: float, 
 
 
 def _check_settings(robot: str, axis: str, rate: float, noise: float, duration: float,
-                    laws: Sequence[str], mode: str, workers: int) -> None:
+                    laws: Sequence[str], mode: str, workers: int, seed: int,
+                    noise_seed: int) -> None:
     check_robot_name(robot)
     _axis_vector(axis)
     for name, v in (("rate", rate), ("noise", noise)):
@@ -184,8 +186,9 @@ def _check_settings(robot: str, axis: str, rate: float, noise: float, duration: 
         raise ValueError(f"laws must not repeat, got {list(laws)}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    if int(workers) < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    count(workers, "workers")
+    for name, v in (("seed", seed), ("noise_seed", noise_seed)):
+        count(v, name, minimum=0)
 
 
 #: The longest default run of the comparison [s] (eight revolutions at 0.1 rad/s take 503 s).
@@ -241,7 +244,7 @@ def compare_laws(
     if duration is None:
         duration = default_duration(float(rate)) if isinstance(rate, int | float) else math.nan
     laws = tuple(laws) if not isinstance(laws, str) else laws
-    _check_settings(robot, axis, rate, noise, duration, laws, mode, workers)
+    _check_settings(robot, axis, rate, noise, duration, laws, mode, workers, seed, noise_seed)
     rate, noise, duration = float(rate), float(noise), float(duration)
     out = check_out_dir(out_dir) if out_dir is not None else None
     scenario = make_comparison_scenario(robot, axis, rate, seed)  # fails early, and for the plot

@@ -77,6 +77,15 @@ def test_bad_settings_fail_before_running(tmp_path: Path) -> None:
         compare_laws(axis="w", duration=1.0)
     with pytest.raises(ValueError, match="duration"):
         compare_laws(duration=0.0)
+    # seeds: numpy's messages named none, and seed=None ran every law before failing
+    with pytest.raises(ValueError, match="seed must be >= 0"):
+        compare_laws(seed=-1, duration=1.0)
+    with pytest.raises(TypeError, match="noise_seed must be an integer"):
+        compare_laws(noise_seed=1.5, duration=1.0)
+    with pytest.raises(TypeError, match="seed must be an integer, got None"):
+        compare_laws(seed=None, duration=1.0)  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match="workers must be an integer"):
+        compare_laws(workers="two", duration=1.0)  # type: ignore[arg-type]
     blocker = tmp_path / "a_file"
     blocker.write_text("")
     with pytest.raises(OSError, match="a_file"):
