@@ -49,7 +49,7 @@ from meshcat.animation import Animation
 from numpy.typing import ArrayLike, NDArray
 from pinocchio.visualize import MeshcatVisualizer
 
-from armservo._validate import as_points, positive
+from armservo._validate import as_points, as_vector, finite, positive
 from armservo.arm import Arm
 from armservo.camera import Camera
 from armservo.colors import PALETTE, RGB, marker_colors
@@ -463,11 +463,17 @@ class MeshcatViewer:
                 points as seen from the eye.
             distance_scale: multiplies the default eye distance.
             aspect: window width / height assumed for the framing.
+
+        Raises:
+            ValueError / TypeError: a point that is not a finite 3-vector, a scale or aspect
+                that is not finite and > 0.
         """
+        look = None if look_at is None else as_vector(look_at, 3, "look_at")
+        distance_scale, aspect = positive(distance_scale, "distance_scale"), positive(aspect, "aspect")
         P = self.scene_points()
         if eye_offset is not None:
-            off = np.asarray(eye_offset, dtype=float)
-            C = P.mean(axis=0) if look_at is None else np.asarray(look_at, dtype=float)
+            off = as_vector(eye_offset, 3, "eye_offset")
+            C = P.mean(axis=0) if look is None else look
         else:
             base = P[:1] * 0 + self._rec_data.oMi[1].translation
             d = self.target.center - base[0]
@@ -477,8 +483,7 @@ class MeshcatViewer:
             az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
             back = math.cos(el) * (math.cos(az) * side - math.sin(az) * d) \
                 + math.sin(el) * np.array([0.0, 0.0, 1.0])
-            C, dist = _frame(P, back, aspect,
-                             None if look_at is None else np.asarray(look_at, dtype=float))
+            C, dist = _frame(P, back, aspect, look)
             off = distance_scale * dist * back
         self.scene_offset = C
         shift = _translation(-C)
@@ -530,7 +535,14 @@ class MeshcatViewer:
         Returns:
             True if this frame was sent to the viewer, False if the rate limit held it back
             (it is then pending: the next send or :meth:`flush` shows the latest state).
+
+        Raises:
+            ValueError / TypeError: a time that is not finite, arrays of the wrong shape.
+            RuntimeError: the viewer was closed.
         """
+        if self._closed:
+            raise RuntimeError("this viewer is closed")
+        t = finite(t, "t")  # (a NaN time made every later recorded frame fail)
         qv = self.arm.check_q(q)
         obs = as_points(observed_px, 2, "observed_px", allow_nan=True, rows=self.k)
         feat = None if features_px is None else as_points(features_px, 2, "features_px",
@@ -541,7 +553,7 @@ class MeshcatViewer:
             traces = self._state.traces
         elif traces is not None:
             self._trace_pending = True
-        self._state = _State(float(t), qv, obs, feat, traces)
+        self._state = _State(t, qv, obs, feat, traces)
         self._pending = True
         if self._rec is not None and self._rec_active:
             self._record(self._state, traces_px is not None)

@@ -11,6 +11,7 @@ page shows a half-loaded scene.
 from __future__ import annotations
 
 import itertools
+import math
 import threading
 import time
 from pathlib import Path
@@ -140,6 +141,32 @@ def test_update_validates_its_inputs(viewer: MeshcatViewer, scenario: Scenario) 
         viewer.update(0.0, q[:-1], np.zeros((4, 2)))
     with pytest.raises(ValueError, match="features_px"):
         viewer.update(0.0, q, np.zeros((4, 2)), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="t must be finite"):
+        viewer.update(math.nan, q, np.zeros((4, 2)))
+
+
+def test_a_nan_time_leaves_a_recording_intact(scenario: Scenario) -> None:
+    """A NaN time used to be stored, and every later recorded update then failed ("cannot
+    convert float NaN to integer"); after close() an update raised zmq's error."""
+    v = MeshcatViewer(scenario.arm, scenario.camera, scenario.target)
+    try:
+        v.record(30.0)
+        px = np.zeros((scenario.target.k, 2))
+        v.update(0.0, scenario.q_start, px)
+        with pytest.raises(ValueError, match="t must be finite"):
+            v.update(math.nan, scenario.q_start, px)
+        v.update(0.1, scenario.q_start, px)
+        assert v.recorded_frames == 2
+        with pytest.raises(ValueError, match="eye_offset must have shape"):
+            v.set_view(eye_offset=[1.0, 2.0])
+        with pytest.raises(ValueError, match="look_at must be finite"):
+            v.set_view(look_at=[np.nan, 0.0, 0.0])
+        with pytest.raises(ValueError, match="aspect"):
+            v.set_view(aspect=0.0)
+    finally:
+        v.close()
+    with pytest.raises(RuntimeError, match="this viewer is closed"):
+        v.update(0.2, scenario.q_start, px)
 
 
 class FakeClock:
