@@ -271,7 +271,8 @@ def _check_xy(xy: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
 
 
 def _check_window(t: ArrayLike, xy: ArrayLike) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
-    """Validated ``t`` (n,), ``xy`` (k, n, 2) (missing rows zeroed) and the (k, n) valid mask."""
+    """Validated ``t`` (n,) (its finite entries increasing), ``xy`` (k, n, 2) (missing rows
+    zeroed) and the (k, n) valid mask."""
     tt = np.asarray(t, dtype=float)
     if tt.ndim != 1:
         raise ValueError(f"t must have shape (n,), got {tt.shape}")
@@ -279,6 +280,11 @@ def _check_window(t: ArrayLike, xy: ArrayLike) -> tuple[FloatArray, FloatArray, 
     if arr.shape[1] != tt.shape[0]:
         raise ValueError(f"xy has {arr.shape[1]} samples per marker but t has {tt.shape[0]}")
     t_ok = np.isfinite(tt)
+    seen = tt[t_ok]
+    if seen.size > 1 and not np.all(seen[1:] > seen[:-1]):
+        # (a window of equal times divided by zero; shuffled ones looked like a still target)
+        raise ValueError("t must increase: the finite timestamps of a window, in order, each "
+                         "later than the one before")
     mask &= t_ok[None, :]
     return np.where(t_ok, tt, 0.0), _zero_missing(arr, mask), mask
 

@@ -732,3 +732,21 @@ def test_single_phase_evaluation_checks_the_parameters_shape() -> None:
         trajectory_point("projective", np.zeros((2, 2, 3)), 0.0)
     with pytest.raises(ValueError, match="params"):
         trajectory_point("harmonic", np.zeros((2, 3)), 0.0)
+
+
+@pytest.mark.parametrize("order", ["equal", "shuffled", "reversed"])
+def test_windows_whose_times_do_not_increase_raise(order: str) -> None:
+    """Equal times over a long window divided by zero in the ω search; shuffled ones gave a
+    still target. NaN times stay missing samples."""
+    n = 300
+    t = np.arange(n) / 30.0
+    xy = np.stack([np.cos(t), np.sin(t)], axis=-1)[None] * 0.05
+    bad = {"equal": np.zeros(n), "shuffled": np.random.default_rng(1).permutation(t),
+           "reversed": t[::-1].copy()}[order]
+    for call in (lambda tt: estimate_omega(tt, xy, 0.2, 3.0),
+                 lambda tt: fit_trajectories(tt, xy, 1.0), lambda tt: static_fit(tt, xy)):
+        with pytest.raises(ValueError, match="t must increase"):
+            call(bad)
+    with_nan = t.copy()
+    with_nan[5] = np.nan
+    assert static_fit(with_nan, xy).n_samples[0] == n - 1

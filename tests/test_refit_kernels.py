@@ -214,7 +214,7 @@ def test_compensate_is_the_numpy_formula() -> None:
     assert np.isnan(got[2, 4]).all() and 1 < np.isnan(got[..., 0]).sum() < k * n - 1
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
     # the samples a fit takes: those fit_trajectories' own check of the window keeps
-    assert np.array_equal(mask, fits._check_window(np.zeros(n), got)[2])
+    assert np.array_equal(mask, fits._check_window(np.arange(float(n)), got)[2])
 
 
 def _world_orbits(H: FloatArray, R0: FloatArray, p0: FloatArray, depth: float,
