@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from armservo._validate import check_shape
+from armservo._validate import all_finite, check_shape
 from armservo.fits import TrajectoryFit
 
 FloatArray = NDArray[np.float64]
@@ -54,6 +54,8 @@ def world_orbits(fit: TrajectoryFit, camera_pose: pin.SE3, depth: float | FloatA
     (:func:`reference_depths`), and in the world frame ``X_w(φ) = R X_c + p = M u(φ)`` with
     ``M = s R H + p e₃ᵀ`` (``u₃ = 1``).
     """
+    if fit.model != "projective":
+        raise ValueError(f"world_orbits needs a projective fit, got a {fit.model!r} one")
     H = np.asarray(fit.params)
     w_ref = reference_depths(H, ref_phase)
     # (a marker with no depth at the reference phase is not valid: any finite scale will do)
@@ -114,7 +116,18 @@ def ray_sums(rays: FloatArray, positions: FloatArray, phases: FloatArray
     Returns:
         ``A`` (k, 9, 9), the normal matrices ``Σ u_a u_b P_il`` at ``[3a + i, 3b + l]``, and
         ``c`` (k, 3, 3), ``Σ u_a (P p)_i`` at ``[a, i]``: new arrays.
+
+    Raises:
+        ValueError: shapes that do not match, positions or phases not finite.
     """
+    rays, positions = np.asarray(rays, dtype=float), np.asarray(positions, dtype=float)
+    phases = np.asarray(phases, dtype=float)
+    check_shape(rays, (None, None, 3), "rays")
+    n = rays.shape[1]
+    check_shape(positions, (n, 3), "positions")
+    check_shape(phases, (n,), "phases")
+    if not (all_finite(positions) and all_finite(phases)):
+        raise ValueError("positions and phases must be finite (an unseen sample is a NaN ray)")
     k = rays.shape[0]
     A, c = np.zeros((k, 9, 9)), np.zeros((k, 3, 3))
     add_ray_sums(A, c, rays, positions, phases)

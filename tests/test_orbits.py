@@ -224,3 +224,26 @@ def test_any_shapes_either_add_up_or_raise_naming_the_argument(
     else:
         with pytest.raises(ValueError, match=r"^(rays|positions|phases|A) must"):
             add_ray_sums(A, c, rays, positions, phases)
+
+
+def test_world_orbits_need_a_projective_fit_and_ray_sums_check_their_inputs() -> None:
+    """A harmonic fit raised IndexError deep inside; a NaN phase or camera position filled the
+    sums with NaN."""
+    from armservo.fits import fit_trajectories
+    from armservo.orbits import world_orbits
+
+    t = np.arange(60) / 30.0
+    xy = np.stack([np.cos(t), np.sin(t)], axis=-1)[None] * 0.05
+    harmonic = fit_trajectories(t, xy, 1.0, "harmonic")
+    with pytest.raises(ValueError, match="world_orbits needs a projective fit, got a 'harmonic'"):
+        world_orbits(harmonic, pin.SE3.Identity(), 0.5, None)
+    rays, positions, phases = np.ones((2, 4, 3)), np.zeros((4, 3)), np.arange(4.0)
+    with pytest.raises(ValueError, match="positions"):
+        ray_sums(rays, np.zeros((3, 3)), phases)
+    with pytest.raises(ValueError, match="phases"):
+        ray_sums(rays, positions, np.arange(5.0))
+    with pytest.raises(ValueError, match="rays"):
+        ray_sums(np.ones((2, 4, 2)), positions, phases)
+    phases[1] = np.nan
+    with pytest.raises(ValueError, match="positions and phases must be finite"):
+        ray_sums(rays, positions, phases)
