@@ -140,10 +140,8 @@ class BenchCase:
         positive(self.window_revolutions, "window_revolutions")
         if not isinstance(self.carry, bool):
             raise TypeError(f"carry must be True or False, got {self.carry!r}")
-        installed = available_solvers()
-        if self.solver not in installed:
-            raise ValueError(f"QP solver {self.solver!r} is not installed; installed: "
-                             f"{', '.join(installed)}")
+        if not isinstance(self.solver, str):
+            raise TypeError(f"solver must be a QP backend's name, got {self.solver!r}")
 
     @property
     def traces(self) -> bool:
@@ -870,14 +868,18 @@ def run_bench(cases: Sequence[BenchCase], ticks: int = 300, json_path: Path | No
 
     Raises:
         ValueError / TypeError / OSError: ``ticks``, ``pink_warmup`` or ``idle_s`` out of
-            range, or a ``json_path`` that cannot be written (:func:`prepare_json`; all checked
-            before any case runs).
+            range, a case's backend not installed, or a ``json_path`` that cannot be written
+            (:func:`prepare_json`; all checked before any case runs).
     """
     ticks = count(ticks, "ticks")
     pink_warmup = count(pink_warmup, "pink_warmup", minimum=0)
     idle_s = nonnegative(idle_s, "idle_s")
     if json_path is not None:
         json_path = prepare_json(json_path)
+    missing = sorted({c.solver for c in cases} - set(available_solvers()))
+    if missing:  # (see split_solvers)
+        raise ValueError(f"QP solvers {missing} are not installed; installed: "
+                         f"{', '.join(available_solvers())}")
     notes = list(skipped)
     warm_up()
     references: dict[tuple[str, str], tuple[PinkReference, PinkReference]] = {}

@@ -460,7 +460,7 @@ def test_idle_sleeps_before_every_timed_tick_of_both_sides(monkeypatch: pytest.M
     ({"window_revolutions": 0.0}, ValueError, "window_revolutions"),
     ({"window_revolutions": math.inf}, ValueError, "window_revolutions"),
     ({"carry": "no"}, TypeError, "carry must be True or False"),
-    ({"solver": "nosuch"}, ValueError, "QP solver 'nosuch' is not installed"),
+    ({"solver": 3}, TypeError, "solver must be a QP backend's name"),
 ])
 def test_a_bad_case_is_refused_when_it_is_made(kwargs: dict[str, Any], error: type,
                                                message: str) -> None:
@@ -474,6 +474,8 @@ def test_a_bad_case_is_refused_when_it_is_made(kwargs: dict[str, Any], error: ty
     ({"ticks": 0}, ValueError, "ticks"),
     ({"idle_s": -1.0}, ValueError, "idle_s"),
     ({"json_path": "DIR"}, ValueError, "is a folder; give a file name"),
+    ({"cases": [BenchCase(solver="nosuch")]}, ValueError, r"QP solvers \['nosuch'\] are not "
+                                                           "installed"),
 ])
 def test_run_bench_refuses_bad_settings_before_any_case(
         kwargs: dict[str, Any], error: type, message: str, tmp_path: Path,
@@ -483,7 +485,7 @@ def test_run_bench_refuses_bad_settings_before_any_case(
     if kwargs.get("json_path") == "DIR":
         kwargs["json_path"] = str(tmp_path)
     with pytest.raises(error, match=message):
-        run_bench([BenchCase()], pink=False, **kwargs)
+        run_bench(kwargs.pop("cases", [BenchCase()]), pink=False, **kwargs)
     assert not ran
 
 
